@@ -78,3 +78,7 @@ outlines:
   - name: lab square
     closed: true
     points: [[-1.1, -1.1], [1.1, -1.1], [1.1, 1.1], [-1.1, 1.1]]
+layout:                        # checked at load (planner_core.layout)
+  room: lab square
+  clearance: 0.30              # the workspaces' inner radius
+  robot_radius: 0.17           # iRobot Create

@@ -95,7 +95,7 @@ def test_wheel_drop_stops_one_robot_without_crashing_any_node(ros_domain, tmp_pa
     """A wheel drop on r1 mid-mission: Passive reported, r1 stops, every node keeps running."""
     from dhc_bringup import team as team_mod
     from dhc_bringup.launcher import Supervisor
-    from dhc_bringup.mission import ensure_bundle, ensure_fake_bias
+    from dhc_bringup.mission_setup import ensure_bundle, ensure_fake_bias
     from dhc_interfaces.msg import CreateHazards
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import String

@@ -5,8 +5,8 @@ simulator, or the ROS ``auction_coordinator`` node) feeds it
 
 * ``communicate(now, inbox) -> outbox`` once per communication round ``s`` (the paper's
   coordination block): merge what the neighbours said, resolve auctions, choose and bid;
-* ``step(now, position, arc_length=None) -> NavigationCommand`` once per motion step ``k``
-  (the navigation block): the next position by eq. 13 (busy: ``ξ_{p,j}(ℓ + δℓ)``) or
+* ``step(now, position, arc_length=None, path_finished=None) -> NavigationCommand`` once
+  per motion step ``k`` (the navigation block): the next position by eq. 13 (busy: ``ξ_{p,j}(ℓ + δℓ)``) or
   eq. 14 (transit: ``δℓ`` straight toward the closest entry point of the next cluster).
 
 Rule (paper + the additions marked *)
@@ -456,7 +456,7 @@ class AuctionRobot:
             self._stamp[idx], self._ids[self._sensed])
 
     # ------------------------------------------------------------------ navigation
-    def step(self, now, position, arc_length=None):
+    def step(self, now, position, arc_length=None, path_finished=None):
         """One motion step ``k``: where to go next.
 
         Parameters
@@ -468,6 +468,12 @@ class AuctionRobot:
         arc_length : float, optional
             Busy: progress ``ℓ`` along the current trajectory; default: the ``ℓ`` commanded
             by the previous step (the robot reached its target).
+        path_finished : bool, optional
+            Busy: whether the robot has executed the whole trajectory, its observations
+            included (a real robot's navigator says so). When given, the trajectory counts
+            as done exactly when it is True, whatever ``arc_length`` says: a trajectory of
+            zero length, or one whose last waypoints repeat its end point, is not done
+            until its observations are. Default: done when ``arc_length`` reaches ``L``.
 
         Returns
         -------
@@ -488,7 +494,7 @@ class AuctionRobot:
             raise AuctionError(f"position must be {self._dim} finite numbers, got {position!r}")
         self._pos = pos
         if self._phase == BUSY:
-            cmd = self._busy_step(arc_length)
+            cmd = self._busy_step(arc_length, path_finished)
         elif self._phase in (TRANSIT, WAIT) and self._next != NONE:
             cmd = self._transit_step()
         elif self._phase == DEPOT:
@@ -498,7 +504,7 @@ class AuctionRobot:
         ev, self._events = tuple(self._events), []
         return NavigationCommand(mode=_MODE[self._phase], phase=self._phase, events=ev, **cmd)
 
-    def _busy_step(self, arc_length):
+    def _busy_step(self, arc_length, path_finished=None):
         tr = self._traj
         ell = self._ell if arc_length is None else arc_length
         try:
@@ -509,7 +515,8 @@ class AuctionRobot:
         if not (math.isfinite(ell) and -tol <= ell <= tr.length + tol):
             raise AuctionError(f"arc_length {ell!r} outside [0, {tr.length}]")
         ell = min(max(ell, 0.0), tr.length)
-        if ell >= tr.length - tol:
+        done = ell >= tr.length - tol if path_finished is None else bool(path_finished)
+        if done:
             self._path_done = True
             new = tr.length
         else:

@@ -51,6 +51,14 @@ Format 1 (all lengths in the scenario's ``units``, all angles in degrees)::
       robots: [{id: r1, start: [x, y], pixel_cov: P_r1}]
     outlines:                        # optional polylines for figures
       - {name: octagon, closed: true, points: [[x, y], ...]}
+    layout:                          # optional (polar grids in metres; these are the defaults)
+      room: null                     # name of the closed outline bounding poses and starts
+      clearance: 0.25                # every workspace pose and start this far from every landmark
+      robot_radius: 0.17             # starts keep 2 robot_radius from starts and poses
+
+Planar scenarios in metres (polar grids) must be drivable: :func:`load_scenario` checks
+their layout (:mod:`planner_core.layout`: poses and starts inside the room, clear of every
+landmark) and fails naming the offending landmark (``landmarks[3]: workspace pose ...``).
 
 Headings of polar grids (the direction of the middle of a section / semicircle, degrees
 from world x): a number, ``face_center`` (towards the centroid of all landmark means, in
@@ -284,6 +292,8 @@ class Scenario:
     clustering : ClusteringSpec
     team : TeamSpec
     outlines : tuple of Outline
+    layout : LayoutSpec or None
+        The ``layout`` section (None: the defaults of :mod:`planner_core.layout`).
     document : dict
         The input document (plain JSON data), echoed into bundles.
     source : str
@@ -301,6 +311,7 @@ class Scenario:
     clustering: ClusteringSpec
     team: TeamSpec
     outlines: tuple = ()
+    layout: object = None
     document: dict = field(default_factory=dict)
     source: str = "<dict>"
 
@@ -434,7 +445,10 @@ def load_scenario(source):
     from .scenario_parse import parse_document  # noqa: PLC0415 (keeps this module small)
     fields = parse_document(Node(doc, "", PlannerConfigError))
     check_json_safe(doc, "", PlannerConfigError)
-    return Scenario(document=_plain(doc), source=origin, **fields)
+    scenario = Scenario(document=_plain(doc), source=origin, **fields)
+    from .layout import check_layout  # noqa: PLC0415
+    check_layout(scenario)
+    return scenario
 
 
 def _plain(value):

@@ -17,7 +17,7 @@ from .scenario import (FORMAT_VERSION, HEADING_RULES, NAMED_PIXEL_COVS, TWICE_VI
 __all__ = ["parse_document", "spd_matrix"]
 
 _TOP = ("format", "name", "description", "units", "landmarks", "default_template", "templates",
-        "sensor", "covariance", "dp", "clustering", "team", "outlines")
+        "sensor", "covariance", "dp", "clustering", "team", "outlines", "layout")
 _REQUIRED_TOP = ("name", "landmarks", "templates", "sensor", "covariance", "dp")
 #: Largest number of landmarks a generator may produce.
 MAX_GENERATED = 100_000
@@ -273,6 +273,21 @@ def _outlines(node):
     return tuple(out)
 
 
+def _layout(node, outlines):
+    from .layout import LayoutSpec  # noqa: PLC0415
+    f = node.mapping(optional=("room", "clearance", "robot_radius"))
+    room = None
+    if "room" in f:
+        room = f["room"].string(max_len=200)
+        closed = {o.name for o in outlines if o.closed}
+        if room not in closed:
+            f["room"].fail(f"no closed outline named {room!r} (closed outlines: {', '.join(sorted(closed)) or 'none'})")
+    default = LayoutSpec()
+    clearance = f["clearance"].number(lo=0.0) if "clearance" in f else default.clearance
+    radius = f["robot_radius"].number(lo=0.0) if "robot_radius" in f else default.robot_radius
+    return LayoutSpec(room=room, clearance=float(clearance), robot_radius=float(radius))
+
+
 def parse_document(root):
     """Validate a whole scenario document; return the keyword fields of ``Scenario``."""
     f = root.mapping(required=_REQUIRED_TOP, optional=_TOP)
@@ -301,6 +316,7 @@ def parse_document(root):
     dim = templates[0].dimension
     team = _team(f["team"], dim) if "team" in f else TeamSpec()
     outlines = _outlines(f["outlines"]) if "outlines" in f else ()
+    layout = _layout(f["layout"], outlines) if "layout" in f else None
     return dict(name=name, description=description, units=units, landmarks=landmarks,
                 templates=templates, sensor=sensor, covariance=covariance, dp=dp,
-                clustering=clustering, team=team, outlines=outlines)
+                clustering=clustering, team=team, outlines=outlines, layout=layout)

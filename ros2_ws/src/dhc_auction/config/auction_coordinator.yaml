@@ -27,3 +27,5 @@ auction_coordinator:
   comm_period_s: 0.5
   # motion step period [s]
   step_period_s: 0.2
+  # once this robot is ready, wait at most this long for every teammate to report ready before starting the auction [s]
+  team_start_timeout_s: 60.0

@@ -16,10 +16,20 @@ depot                       MODE_DEPOT to the start position
 done                        MODE_DONE
 ==========================  ======================================================
 
+Start hand-shake: the auction does not start (no state published, no task sent) until
+this robot's navigator reports ``ready`` in ``task_status`` (pose, pan angle, capture
+service and filter heard), and then every teammate's navigator reports ready too, or
+``team_start_timeout_s`` has passed (a teammate that never comes up must not block the
+team). A busy trajectory counts as done only when the navigator reports the task
+``finished`` (its observations included), never from the arc length alone, so the
+navigator's finished status is always published before the robot moves on.
+
 Senders beyond ``comm_range_m`` are ignored by the auction itself. A malformed
 teammate message is rejected with a logged reason; the auction goes on. New bids are
 also published as dhc_interfaces/Bid on ``auction/bids``.
 """
+import time
+
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
@@ -41,6 +51,8 @@ PARAMETERS = {
     "arrival_tolerance_m": (0.06, "distance at which an entry point / the depot counts as reached [m]"),
     "comm_period_s": (0.5, "communication round period [s]"),
     "step_period_s": (0.2, "motion step period [s]"),
+    "team_start_timeout_s": (60.0, "once this robot is ready, wait at most this long for every teammate to "
+                                   "report ready before starting the auction [s]"),
 }
 
 _MODES = {"busy": NavigationTask.MODE_BUSY, "transit": NavigationTask.MODE_TRANSIT,
@@ -58,8 +70,8 @@ def state_to_message(msg, index_of):
         claim_stamps=list(msg.claim_stamps), sensed=list(msg.sensed))
 
 
-def message_to_state(m, name, stamp):
-    """AuctionState of an outgoing AuctionMessage."""
+def message_to_state(m, name, stamp, completed=()):
+    """AuctionState of an outgoing AuctionMessage (``completed``: the clusters this robot declared)."""
     s = AuctionState()
     s.header.stamp = stamp
     s.header.frame_id = "map"
@@ -75,6 +87,7 @@ def message_to_state(m, name, stamp):
     s.claim_busy = [bool(v) for v in m.claim_busy]
     s.claim_stamps = [float(v) for v in m.claim_stamps]
     s.sensed = [int(v) for v in m.sensed]
+    s.completed = [int(v) for v in completed]
     return s
 
 
@@ -106,14 +119,19 @@ class AuctionCoordinator(Node):
         self.sequence = 0
         self.last_arc = 0.0
         self.rejected = 0
+        self.started = False
+        self.ready_since = None                  # monotonic time this robot's navigator became ready
+        self.mates_ready = set()
         self.state_pub = self.create_publisher(AuctionState, "auction/state", RELIABLE)
         self.task_pub = self.create_publisher(NavigationTask, "auction/task", LATCHED)
         self.bid_pub = self.create_publisher(Bid, "auction/bids", RELIABLE)
         self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE)
         self.create_subscription(TaskStatus, "task_status", self._on_status, RELIABLE)
-        for mate in self.p["teammates"]:
-            if mate:
-                self.create_subscription(AuctionState, f"/{mate}/auction/state", self._on_state, RELIABLE)
+        self.mates = [m for m in self.p["teammates"] if m]
+        for mate in self.mates:
+            self.create_subscription(AuctionState, f"/{mate}/auction/state", self._on_state, RELIABLE)
+            self.create_subscription(TaskStatus, f"/{mate}/task_status",
+                                     lambda m, n=mate: self._on_mate_status(n, m), RELIABLE)
         self.create_timer(self.p["comm_period_s"], self._communicate)
         self.create_timer(self.p["step_period_s"], self._step)
         self.get_logger().info(f"auction over {len(self.tasks)} clusters, robot index {self.robot.robot_id}")
@@ -127,8 +145,34 @@ class AuctionCoordinator(Node):
     def _on_status(self, msg):
         self.status = msg
 
+    def _on_mate_status(self, mate, msg):
+        if msg.ready:
+            self.mates_ready.add(mate)
+
+    def _check_start(self):
+        """Start hand-shake (module docstring); True once the auction runs."""
+        if self.started:
+            return True
+        if self.position is None or self.status is None or not self.status.ready:
+            return False
+        now = time.monotonic()
+        if self.ready_since is None:
+            self.ready_since = now
+            self.get_logger().info("robot ready; waiting for the teammates" if self.mates else "robot ready")
+        missing = sorted(set(self.mates) - self.mates_ready)
+        if missing and now - self.ready_since < self.p["team_start_timeout_s"]:
+            return False
+        if missing:
+            self.get_logger().warning(f"teammates {missing} not ready after {self.p['team_start_timeout_s']} s; "
+                                      "starting without them")
+        self.started = True
+        self.get_logger().info("auction started")
+        return True
+
     def _on_state(self, msg):
         from planner_core.errors import AuctionError
+        if msg.robot_id in self.index_of:
+            self.mates_ready.add(msg.robot_id)     # a teammate that bids is up
         try:
             self.inbox.append(state_to_message(msg, self.index_of))
         except (AuctionError, KeyError, ValueError, IndexError) as exc:
@@ -137,15 +181,21 @@ class AuctionCoordinator(Node):
                                       throttle_duration_sec=2.0)
 
     def _communicate(self):
-        if self.position is None:
+        if not self._check_start():
+            self.inbox = []                       # nothing of the auction before it starts
             return
         inbox, self.inbox = self.inbox, []
         for m in self.robot.communicate(self._now(), inbox):
-            self.state_pub.publish(message_to_state(m, self.p["robot_id"], self.get_clock().now().to_msg()))
+            self.state_pub.publish(message_to_state(m, self.p["robot_id"], self.get_clock().now().to_msg(),
+                                                    self.robot.completed))
         self._handle_events(self.robot.pop_events())
 
-    def _arc_length(self):
-        """Progress along the current trajectory reported by the navigator (clamped to [0, L])."""
+    def _progress(self):
+        """``(arc length, finished)`` the navigator reports on the current busy task, or None.
+
+        The arc length is clamped to ``[0, L]``; ``finished`` is the navigator's own word that
+        it executed the whole trajectory, observations included.
+        """
         st, cur = self.status, self.robot.current_cluster
         if self.robot.phase != "busy" or st is None or cur is None or st.mode != NavigationTask.MODE_BUSY \
                 or st.cluster_id != cur or self.task_key is None or st.task_sequence != self.sequence:
@@ -153,18 +203,21 @@ class AuctionCoordinator(Node):
         traj = next((t for t in self.by_id[cur].trajectories if t.entry_index == st.entry_index), None)
         if traj is None:
             return None
-        return traj.length if st.finished else min(max(st.progress_m, 0.0), traj.length)
+        if st.finished:
+            return traj.length, True
+        return min(max(st.progress_m, 0.0), traj.length), False
 
     def _step(self):
-        if self.position is None:
+        if not self.started or self.position is None:
             return
-        arc = None
+        arc, finished = None, None
         if self.robot.phase == "busy":
-            reported = self._arc_length()
+            reported = self._progress()
             if reported is not None:
-                self.last_arc = reported
+                self.last_arc, finished = reported
             arc = self.last_arc               # the robot's real progress, never a guess
-        cmd = self.robot.step(self._now(), self.position, arc)
+            finished = bool(finished)         # done only on the navigator's word
+        cmd = self.robot.step(self._now(), self.position, arc, path_finished=finished)
         self._handle_events(cmd.events)
         self._publish_task(cmd)
 

@@ -44,7 +44,7 @@ def team_bundle_run_dir(args):
     import dataclasses
 
     from . import team as team_mod
-    from .mission import ensure_bundle
+    from .mission_setup import ensure_bundle
     team = team_mod.load_team(args["team_file"])
     if args["use_fake_hardware"]:
         team = dataclasses.replace(team, use_fake_hardware=flag(args["use_fake_hardware"], "use_fake_hardware"))

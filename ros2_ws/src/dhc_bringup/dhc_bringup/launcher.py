@@ -191,7 +191,7 @@ def main(argv=None):
     """``dhc_launch --team TEAM.yaml --run-dir DIR``: run the team until Ctrl-C."""
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[dhc_launch] %(levelname)s %(message)s")
-    from .mission import ensure_bundle
+    from .mission_setup import ensure_bundle
     run_dir = pathlib.Path(args.run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:

@@ -1,337 +1,327 @@
 """``dhc-mission``: run a whole team mission headless and report the result.
 
-1. reads the team file and builds the policy bundle from its scenario into
-   ``RUN_DIR/bundle`` (or uses the team's prebuilt bundle),
-2. starts every node of every robot (and the fake world) with :class:`Supervisor`,
-3. watches the robots' ``task_status`` and ``landmarks/estimates`` topics from a
-   monitor node, until every live robot reports ``MODE_DONE`` (or the time limit),
-4. stops all processes, compares the final estimates with the ground truth
-   (``RUN_DIR/world_truth.json``, written by the fake world or supplied for real runs),
-   prints the table, writes ``RUN_DIR/summary.json`` and the figures.
+Phases, all inside ``--time-limit`` (the whole run, set-up and teardown included):
 
-Exit status 0 only for a completed mission.
+1. ``setup``: read the team file, build the policy bundle from its scenario into
+   ``RUN_DIR/bundle`` (or use the team's prebuilt bundle), check that the robots' starts
+   fit the layout, fit the fake cameras' bias model (fake hardware);
+2. ``start``: start every node of every robot (and the fake world) with :class:`Supervisor`;
+3. ``mission``: watch the robots (:class:`~dhc_bringup.mission_monitor.MissionMonitor`)
+   until every cluster is sensed and every live robot is done (or the time left is only
+   the teardown reserve, or no robot is alive, or SIGINT/SIGTERM);
+4. ``teardown``: stop every process (SIGINT, SIGTERM, SIGKILL; bounded);
+5. ``report``: compare the final estimates with the ground truth (``RUN_DIR/world_truth.json``,
+   written by the fake world or supplied for real runs), write ``RUN_DIR/summary.json``
+   (see :mod:`dhc_bringup.mission_report`), print the table, draw the figures;
+6. ``ros_shutdown``: destroy the monitor node and shut rclpy down.
+
+``summary.json`` is always written, with ``completed: false`` and the ``reason`` when the
+mission did not complete. A watchdog (:mod:`dhc_bringup.watchdog`) ends the process at the
+time limit whatever hangs: it writes every thread's stack to ``RUN_DIR/watchdog-stacks.txt``,
+writes the summary, kills every node process and exits with status 3.
+
+Exit status: 0 the mission completed (every cluster sensed, every live robot done, no
+node died unexpectedly); 1 it ran but did not complete (time limit, every robot dead, a
+node died, interrupted); 2 invalid input (team file, scenario, bundle, layout, missing
+executable), nothing was started; 3 a phase hung past the time limit (watchdog).
 """
 import argparse
 import json
 import logging
+import os
 import pathlib
 import signal
 import sys
 import threading
 import time
 
-import numpy as np
-
 from . import team as team_mod
 from .launcher import LaunchError, Supervisor
+from .mission_report import format_table
+from .mission_setup import check_team_layout, ensure_bundle, ensure_fake_bias
 
 logger = logging.getLogger("dhc_mission")
 
-
-def ensure_bundle(team, run_dir):
-    """Path of the team's policy bundle, building it from the scenario if needed."""
-    if team.bundle is not None:
-        from planner_core.bundle import load_bundle
-        load_bundle(team.bundle)  # validate before starting any node
-        return pathlib.Path(team.bundle)
-    from planner_core.bundle import build_bundle, load_bundle
-    from planner_core.scenario import load_scenario
-    out = pathlib.Path(run_dir) / "bundle"
-    logger.info("building the policy bundle of scenario %s into %s", team.scenario, out)
-    t0 = time.monotonic()
-    build_bundle(load_scenario(team.scenario), out, workers=2, progress=False)
-    logger.info("bundle built in %.1f s", time.monotonic() - t0)
-    load_bundle(out)
-    return out
+EXIT_COMPLETED, EXIT_INCOMPLETE, EXIT_INVALID, EXIT_HUNG = 0, 1, 2, 3
 
 
-def ensure_fake_bias(specs, run_dir, n_pairs=600, seed=0):
-    """Fit the Appendix A bias model of the fake cameras (``dhc-fit-bias --synthetic``).
-
-    Only for robots whose triangulation_kf has no ``bias_file``; all fake robots share one
-    camera model, so one fit (``RUN_DIR/calibration/bias_fake.yaml``) serves them all.
-
-    Returns
-    -------
-    dict
-        ``{"triangulation_kf": {"bias_file": path}}`` or ``{}`` when nothing was needed.
-    """
-    tri = [s for s in specs if s.executable == "triangulation_kf" and not s.parameters.get("bias_file")]
-    if not tri:
-        return {}
-    p = tri[0].parameters
-    out = pathlib.Path(run_dir) / "calibration" / "bias_fake.yaml"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    from dhc_hardware.vision import fit_bias_cli
-    args = ["--synthetic", str(n_pairs), "--seed", str(seed), "--output", str(out),
-            "--downsample", str(int(p.get("downsample", 24))),
-            "--fov-deg", str(float(p.get("ideal_fov_deg", 60.0))),
-            "--baseline", str(float(p.get("ideal_baseline_m", 0.12)))]
-    logger.info("fitting the fake cameras' bias model from %d synthetic pairs", n_pairs)
-    if fit_bias_cli.main(args) not in (0, None):
-        raise RuntimeError("dhc-fit-bias failed")
-    return {"triangulation_kf": {"bias_file": str(out)}}
+def teardown_reserve(time_limit_s):
+    """Seconds of the time limit kept for teardown and report (10-45 s, 20 % of the limit)."""
+    return min(45.0, max(10.0, 0.2 * float(time_limit_s)))
 
 
-class MissionMonitor:
-    """Collects task status, estimates and observations of every robot (ROS side)."""
-
-    def __init__(self, robot_names):
-        import rclpy
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from dhc_interfaces.msg import LandmarkEstimateArray, StereoObservation, TaskStatus
-        self._rclpy = rclpy
-        self.lock = threading.Lock()
-        self.robots = list(robot_names)
-        self.status = {}                       # robot -> last TaskStatus
-        self.estimates = {}                    # robot -> {landmark_id: (mean, cov, n, observers)}
-        self.history = {r: [] for r in robot_names}   # (t, landmark, n_obs_of_robot, mean)
-        self.paths = {r: [] for r in robot_names}     # (t, x, y)
-        self.sensed = {}                       # cluster -> robots that completed it
-        self.observations = {r: 0 for r in robot_names}
-        self.first_task_time = None
-        self.node = rclpy.create_node("mission_monitor", namespace="/mission")
-        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-        for r in robot_names:
-            self.node.create_subscription(TaskStatus, f"/{r}/task_status",
-                                          lambda m, r=r: self._on_status(r, m), qos)
-            self.node.create_subscription(LandmarkEstimateArray, f"/{r}/landmarks/estimates",
-                                          lambda m, r=r: self._on_estimates(r, m), qos)
-            self.node.create_subscription(StereoObservation, f"/{r}/landmarks/observations",
-                                          lambda m, r=r: self._on_observation(r, m), qos)
-
-    def _on_status(self, robot, msg):
-        from dhc_interfaces.msg import NavigationTask
-        with self.lock:
-            now = time.monotonic()
-            if self.first_task_time is None:
-                self.first_task_time = now
-            self.status[robot] = msg
-            path = self.paths[robot]
-            p = (now, msg.position.x, msg.position.y)
-            if not path or abs(path[-1][1] - p[1]) + abs(path[-1][2] - p[2]) > 0.005:
-                path.append(p)
-            if msg.mode == NavigationTask.MODE_BUSY and msg.finished and msg.cluster_id >= 0:
-                who = self.sensed.setdefault(int(msg.cluster_id), [])
-                if robot not in who:
-                    who.append(robot)
-
-    def _on_estimates(self, robot, msg):
-        with self.lock:
-            table = self.estimates.setdefault(robot, {})
-            for e in msg.estimates:
-                mean = np.array([e.position.x, e.position.y, e.position.z])
-                cov = np.array(e.covariance, dtype=float).reshape(3, 3)
-                prev = table.get(e.landmark_id)
-                if prev is None or prev[2] != e.n_observations:
-                    self.history[robot].append((time.monotonic(), int(e.landmark_id),
-                                                int(e.n_observations), mean.copy()))
-                table[e.landmark_id] = (mean, cov, int(e.n_observations), list(e.observers))
-
-    def _on_observation(self, robot, msg):
-        with self.lock:
-            self.observations[robot] += 1
-
-    def spin_once(self, timeout_s=0.1):
-        self._rclpy.spin_once(self.node, timeout_sec=timeout_s)
-
-    def done_robots(self):
-        from dhc_interfaces.msg import NavigationTask
-        with self.lock:
-            return {r for r, m in self.status.items() if m.mode == NavigationTask.MODE_DONE and m.finished}
-
-    def close(self):
-        self.node.destroy_node()
-
-
-def summarize(monitor, truth, bundle, mission_time_s, deaths):
-    """Per-landmark errors, NEES, 3-sigma bounds and the team totals (plain dict)."""
-    from scipy import stats
-    landmarks = []
-    owner_of = {}
-    for cluster in bundle.clusters:
-        for lid in cluster.landmark_ids:
-            owner_of[int(lid)] = int(cluster.id)
-    for lm in truth["landmarks"]:
-        lid = int(lm["id"])
-        gt = np.asarray(lm["position"], dtype=float)
-        best = None
-        for robot, table in monitor.estimates.items():
-            if lid in table and (best is None or table[lid][2] > best[1][2]):
-                best = (robot, table[lid])
-        row = {"id": lid, "color": lm.get("color", ""), "cluster": owner_of.get(lid)}
-        if best is None or best[1][2] == 0:
-            row.update({"error_m": None, "bound_3sigma_m": None, "nees": None,
-                        "observations": 0, "robots": []})
-        else:
-            mean, cov, n, observers = best[1]
-            err = mean - gt
-            row.update({
-                "estimate": mean.tolist(),
-                "truth": gt.tolist(),
-                "error_m": float(np.linalg.norm(err)),
-                "bound_3sigma_m": float(3.0 * np.sqrt(np.trace(cov))),
-                "nees": float(err @ np.linalg.solve(cov, err)),
-                "observations": int(n),
-                "robots": sorted(set(observers)),
-            })
-        landmarks.append(row)
-    errors = [r["error_m"] for r in landmarks if r["error_m"] is not None]
-    total_distance = float(sum(m.distance_m for m in monitor.status.values()))
-    return {
-        "landmarks": landmarks,
-        "mean_error_m": float(np.mean(errors)) if errors else None,
-        "nees_999_quantile_3dof": float(stats.chi2.ppf(0.999, 3)),
-        "total_distance_m": total_distance,
-        "distance_per_robot_m": {r: float(m.distance_m) for r, m in monitor.status.items()},
-        "mission_time_s": mission_time_s,
-        "real_time_factor": 1.0,
-        "clusters": [{"id": int(c.id), "landmarks": [int(i) for i in c.landmark_ids],
-                      "sensed_by": monitor.sensed.get(int(c.id), [])} for c in bundle.clusters],
-        "observations_per_robot": dict(monitor.observations),
-        "node_deaths": [{"node": label, "exit_code": code} for label, code in deaths],
-    }
-
-
-def format_table(summary):
-    """The human-readable mission report."""
-    lines = [f"{'landmark':>8} {'color':>8} {'cluster':>7} {'error [cm]':>10} {'3sigma [cm]':>11} "
-             f"{'NEES':>6} {'obs':>4}  robots"]
-    for r in summary["landmarks"]:
-        if r["error_m"] is None:
-            lines.append(f"{r['id']:>8} {r['color']:>8} {str(r['cluster']):>7} {'-':>10} {'-':>11} "
-                         f"{'-':>6} {0:>4}  -")
-            continue
-        lines.append(f"{r['id']:>8} {r['color']:>8} {str(r['cluster']):>7} {100 * r['error_m']:>10.2f} "
-                     f"{100 * r['bound_3sigma_m']:>11.2f} {r['nees']:>6.2f} {r['observations']:>4}  "
-                     f"{','.join(r['robots'])}")
-    me = summary["mean_error_m"]
-    lines.append(f"mean error: {'-' if me is None else f'{100 * me:.2f} cm'}   "
-                 f"total distance: {summary['total_distance_m']:.2f} m   "
-                 f"mission time: {summary['mission_time_s']:.1f} s   "
-                 f"real-time factor: {summary['real_time_factor']:.2f}")
-    for c in summary["clusters"]:
-        lines.append(f"cluster {c['id']}: landmarks {c['landmarks']} sensed by {', '.join(c['sensed_by']) or '-'}")
-    return "\n".join(lines)
-
-
-def run_mission(team_path, run_dir, time_limit_s=290.0, kill=None, env=None):
-    """Run one mission; returns (exit status, summary dict or None).
+class MissionRun:
+    """One ``dhc-mission`` run (module docstring); :meth:`run` returns ``(exit status, summary)``.
 
     Parameters
     ----------
+    team_path, run_dir : path-like
+    time_limit_s : float
+        Bound of the whole run, s.
     kill : tuple (robot, seconds), optional
-        Kill every process of ``robot`` this many seconds after the first task (failure
-        experiments and tests).
+        Kill every process of ``robot`` this many seconds after the first auction round
+        (failure experiments and tests).
+    env : dict, optional
+        Environment of the node processes.
     """
-    import os
 
-    import rclpy
-    run_dir = pathlib.Path(run_dir).resolve()
-    run_dir.mkdir(parents=True, exist_ok=True)
-    team = team_mod.load_team(team_path)
-    if team.ros_domain_id is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(team.ros_domain_id)
-    if team.use_fake_hardware:     # a fake team talks on this host only, unless told otherwise
-        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    bundle_path = ensure_bundle(team, run_dir)
-    from planner_core.bundle import load_bundle
-    bundle = load_bundle(bundle_path)
-    specs = team_mod.node_specs(team, bundle_path, run_dir)
-    extra = ensure_fake_bias(specs, run_dir) if team.use_fake_hardware else {}
-    if extra:
-        specs = team_mod.node_specs(team, bundle_path, run_dir, extra=extra)
-    sup = Supervisor(specs, run_dir, env=env).start()
-    rclpy.init()
-    monitor = MissionMonitor(team.robot_names)
-    stop = {"flag": False}
-    old = {s: signal.signal(s, lambda *a: stop.update(flag=True)) for s in (signal.SIGINT, signal.SIGTERM)}
-    t_start = time.monotonic()
-    killed, completed, cpu = set(), False, {}
-    try:
-        while not stop["flag"]:
-            monitor.spin_once(0.1)
-            sup.poll()
+    def __init__(self, team_path, run_dir, time_limit_s=290.0, kill=None, env=None):
+        self.t_start = time.monotonic()
+        self.team_path = team_path
+        self.run_dir = pathlib.Path(run_dir).resolve()
+        self.time_limit_s = float(time_limit_s)
+        self.kill = kill
+        self.env = env
+        self.deadline = self.t_start + self.time_limit_s
+        self.team = self.bundle = self.sup = self.monitor = None
+        self.node = self.executor = None
+        self.killed = set()
+        self.cpu = {}
+        self.codes = {}
+        self.phases = {}
+        self.mission_end = None
+        self.summary_written = threading.Event()
+        self._summary_lock = threading.Lock()
+        self.stop_requested = False
+        self.watchdog = None
+
+    # phases -----------------------------------------------------------------------------
+    def _enter(self, phase):
+        now = time.monotonic()
+        self.phases[phase] = round(now - self.t_start, 2)
+        if self.watchdog is not None:
+            self.watchdog.enter(phase)
+        logger.info("phase %s (%.1f s into the run, %.1f s left)", phase, now - self.t_start,
+                    self.deadline - now)
+
+    def run(self):
+        from .watchdog import Watchdog
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.watchdog = Watchdog(self.deadline, self.run_dir / "watchdog-stacks.txt",
+                                 on_timeout=self._on_watchdog, exit_code=EXIT_HUNG).start()
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            return self._run()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            self.watchdog.cancel()
+
+    def _run(self):
+        from planner_core.errors import PlannerError
+        self._enter("setup")
+        try:
+            specs = self._setup()
+        except (team_mod.TeamFileError, LaunchError, PlannerError) as exc:
+            logger.error("%s", exc)
+            return EXIT_INVALID, self.write_summary(reason=f"invalid input: {exc}")
+        self._enter("start")
+        try:
+            self.sup = Supervisor(specs, self.run_dir, env=self.env).start()
+        except LaunchError as exc:
+            logger.error("%s", exc)
+            return EXIT_INVALID, self.write_summary(reason=f"invalid input: {exc}")
+        try:
+            self._start_monitor()
+            self._enter("mission")
+            completed, reason = self._watch()
+        finally:
+            self._enter("teardown")
+            self._teardown()
+        self._enter("report")
+        unexpected = [d for d in self.sup.deaths if d[0].split("/")[1] not in self.killed]
+        if completed and unexpected:
+            reason = f"nodes died: {', '.join(label for label, _ in unexpected)}"
+        ok = completed and not unexpected
+        summary = self.write_summary(completed=ok, reason="" if ok else reason)
+        if summary.get("landmarks"):
+            self._figures(summary)
+        print(format_table(summary))
+        print(f"run directory: {self.run_dir}")
+        self._enter("ros_shutdown")
+        self._shutdown_ros()
+        return (EXIT_COMPLETED if ok else EXIT_INCOMPLETE), summary
+
+    def _setup(self):
+        self.team = team_mod.load_team(self.team_path)
+        if self.team.ros_domain_id is not None:
+            os.environ["ROS_DOMAIN_ID"] = str(self.team.ros_domain_id)
+        if self.team.use_fake_hardware:     # a fake team talks on this host only, unless told otherwise
+            os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        if self.kill and self.kill[0] not in self.team.robot_names:
+            raise team_mod.TeamFileError("--kill", f"no robot {self.kill[0]!r} in the team "
+                                                   f"({', '.join(self.team.robot_names)})")
+        bundle_path = ensure_bundle(self.team, self.run_dir)
+        from planner_core.bundle import load_bundle
+        self.bundle = load_bundle(bundle_path)
+        check_team_layout(self.team, self.bundle)
+        specs = team_mod.node_specs(self.team, bundle_path, self.run_dir)
+        extra = ensure_fake_bias(specs, self.run_dir) if self.team.use_fake_hardware else {}
+        if extra:
+            specs = team_mod.node_specs(self.team, bundle_path, self.run_dir, extra=extra)
+        return specs
+
+    def _start_monitor(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from .mission_monitor import MissionMonitor
+        # our own SIGINT/SIGTERM handlers end the mission phase; rclpy's would shut the
+        # context down under the monitor
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("mission_monitor", namespace="/mission")
+        self.monitor = MissionMonitor(self.node, self.team.robot_names, [c.id for c in self.bundle.clusters])
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def _on_signal(self, signum, frame):
+        self.stop_requested = True
+
+    def _watch(self):
+        """The mission phase; returns ``(completed, reason)``."""
+        end_by = self.deadline - teardown_reserve(self.time_limit_s)
+        names = self.team.robot_names
+        while True:
+            self.executor.spin_once(timeout_sec=0.1)
+            self.sup.poll()
             now = time.monotonic()
-            if kill and kill[0] not in killed and monitor.first_task_time is not None \
-                    and now - monitor.first_task_time >= kill[1]:
-                logger.warning("killing every process of robot %s (failure experiment)", kill[0])
-                sup.kill_namespace(f"/{kill[0]}")
-                killed.add(kill[0])
-            live = {r for r in team.robot_names if sup.alive(f"/{r}")}
+            first = self.monitor.first_task_time
+            if self.kill and self.kill[0] not in self.killed and first is not None and now - first >= self.kill[1]:
+                logger.warning("killing every process of robot %s (failure experiment)", self.kill[0])
+                self.sup.kill_namespace(f"/{self.kill[0]}")
+                self.killed.add(self.kill[0])
+            live = {r for r in names if self.sup.alive(f"/{r}")}
+            if self.stop_requested:
+                return False, "interrupted (SIGINT/SIGTERM)"
             if not live:
-                logger.error("no robot is alive any more")
-                break
-            all_sensed = {int(c.id) for c in bundle.clusters} <= set(monitor.sensed)
-            if all_sensed and live <= monitor.done_robots():
-                completed = True
-                break
-            if now - t_start > time_limit_s:
-                logger.error("time limit of %.0f s reached", time_limit_s)
-                break
-        end = time.monotonic()
-        for _ in range(10):          # last estimates in flight
-            monitor.spin_once(0.05)
-        cpu = sup.cpu_seconds()
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        codes = sup.stop(grace_s=15.0)
-        monitor.close()
-        rclpy.shutdown()
-    truth_path = run_dir / "world_truth.json"
-    if not truth_path.exists():
-        logger.error("no ground truth at %s", truth_path)
-        return 1, None
-    truth = json.loads(truth_path.read_text())
-    t0 = monitor.first_task_time or t_start
-    summary = summarize(monitor, truth, bundle, end - t0, sup.deaths)
-    summary["completed"] = completed
-    wall = max(end - t_start, 1e-9)
-    summary["cpu_seconds_per_node"] = {k: round(v, 2) for k, v in sorted(cpu.items())}
-    summary["cpu_percent_per_robot"] = {
-        r: round(100.0 * sum(v for k, v in cpu.items() if k.startswith(f"/{r}/")) / wall, 1)
-        for r in team.robot_names}
-    summary["killed_robots"] = sorted(killed)
-    summary["exit_codes"] = codes
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    try:
-        from .mission_plots import write_figures
-        write_figures(run_dir, monitor, truth, summary)
-    except Exception:  # figures must never turn a completed mission into a failure
-        logger.exception("could not write the figures")
-    print(format_table(summary))
-    print(f"run directory: {run_dir}")
-    unexpected = [d for d in sup.deaths if d[0].split("/")[1] not in killed]
-    ok = completed and not unexpected
-    return (0 if ok else 1), summary
+                return False, "no robot is alive any more"
+            if self.monitor.all_sensed() and live <= self.monitor.done_robots():
+                return True, ""
+            if now >= end_by:
+                sensed = sorted(self.monitor.sensed)
+                return False, (f"time limit: {self.time_limit_s:.0f} s (mission phase ended "
+                               f"{teardown_reserve(self.time_limit_s):.0f} s before it for the teardown); "
+                               f"sensed clusters {sensed}, done robots {sorted(self.monitor.done_robots())}")
+
+    def _teardown(self):
+        self.mission_end = time.monotonic()
+        if self.executor is not None:
+            t = time.monotonic() + 0.5            # estimates still in flight
+            while time.monotonic() < t:
+                self.executor.spin_once(timeout_sec=0.05)
+        if self.sup is None:
+            return
+        self.cpu = self.sup.cpu_seconds()
+        budget = max(self.deadline - time.monotonic() - 10.0, 3.0)   # keep 10 s for the report
+        self.codes = self.sup.stop(grace_s=min(15.0, max(budget - 5.0, 1.0)))
+
+    def _shutdown_ros(self):
+        import rclpy
+        try:
+            if self.executor is not None:
+                self.executor.shutdown(timeout_sec=2.0)
+            if self.node is not None:
+                self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+
+    # report -------------------------------------------------------------------------------
+    def write_summary(self, completed=False, reason=""):
+        """Build and write ``summary.json`` (once; later calls return the first); never raises."""
+        with self._summary_lock:
+            if self.summary_written.is_set():
+                return self._summary
+            try:
+                summary = self._build_summary()
+            except Exception as exc:  # the summary must be written whatever failed
+                logger.exception("could not build the full summary")
+                summary = {"landmarks": [], "clusters": [], "summary_error": repr(exc)}
+            summary.update(completed=bool(completed), reason=str(reason),
+                           phase=self.watchdog.phase if self.watchdog else "setup",
+                           phases_started_s=dict(self.phases), time_limit_s=self.time_limit_s,
+                           wall_time_s=round(time.monotonic() - self.t_start, 2))
+            path = self.run_dir / "summary.json"
+            tmp = path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(summary, indent=2) + "\n")
+            os.replace(tmp, path)
+            self._summary = summary
+            self.summary_written.set()
+            return summary
+
+    def _build_summary(self):
+        from .mission_report import summarize
+        if self.monitor is None or self.bundle is None:
+            return {"landmarks": [], "clusters": []}
+        truth_path = self.run_dir / "world_truth.json"
+        truth = json.loads(truth_path.read_text()) if truth_path.exists() else None
+        if truth is None:
+            logger.error("no ground truth at %s", truth_path)
+        end = self.mission_end or time.monotonic()
+        t0 = self.monitor.first_task_time or end
+        summary = summarize(self.monitor, truth, self.bundle, end - t0, self.sup.deaths if self.sup else [])
+        wall = max(end - self.t_start, 1e-9)
+        summary["cpu_seconds_per_node"] = {k: round(v, 2) for k, v in sorted(self.cpu.items())}
+        summary["cpu_percent_per_robot"] = {
+            r: round(100.0 * sum(v for k, v in self.cpu.items() if k.startswith(f"/{r}/")) / wall, 1)
+            for r in self.team.robot_names}
+        summary["killed_robots"] = sorted(self.killed)
+        summary["exit_codes"] = dict(self.codes)
+        summary["ground_truth"] = truth is not None
+        return summary
+
+    def _figures(self, summary):
+        try:
+            from .mission_plots import write_figures
+            truth = json.loads((self.run_dir / "world_truth.json").read_text())
+            write_figures(self.run_dir, self.monitor, truth, summary)
+        except Exception:  # figures must never turn a completed mission into a failure
+            logger.exception("could not write the figures")
+
+    def _on_watchdog(self, phase):
+        """Watchdog thread: report what we have and leave no process behind."""
+        self.write_summary(reason=f"watchdog: phase {phase!r} did not finish within the time limit of "
+                                  f"{self.time_limit_s:.0f} s; stacks in watchdog-stacks.txt")
+        if self.sup is not None:
+            for n in self.sup.nodes:
+                try:
+                    os.killpg(n.process.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+
+
+def run_mission(team_path, run_dir, time_limit_s=290.0, kill=None, env=None):
+    """Run one mission; returns ``(exit status, summary dict)`` (see the module docstring)."""
+    return MissionRun(team_path, run_dir, time_limit_s, kill, env).run()
+
+
+def parse_kill(text):
+    """``(robot, seconds)`` of ``ROBOT@SECONDS``; raises ValueError otherwise."""
+    robot, sep, secs = str(text).partition("@")
+    value = float(secs) if sep else float("nan")
+    if not robot or not (value >= 0.0):
+        raise ValueError(f"--kill wants ROBOT@SECONDS (e.g. r2@12), got {text!r}")
+    return robot, value
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="dhc-mission", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="dhc-mission", description=__doc__.splitlines()[0],
+                                epilog="exit status: 0 completed, 1 not completed, 2 invalid input, "
+                                       "3 a phase hung past the time limit")
     p.add_argument("--team", required=True, help="team description YAML")
     p.add_argument("--run-dir", required=True, help="run directory (created)")
-    p.add_argument("--time-limit", type=float, default=290.0, help="give up after this many s")
+    p.add_argument("--time-limit", type=float, default=290.0,
+                   help="bound of the whole run, set-up and teardown included [s] (default 290)")
     p.add_argument("--kill", metavar="ROBOT@SECONDS",
                    help="kill a robot's processes this long after the mission starts")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[dhc-mission] %(levelname)s %(message)s")
-    kill = None
-    if args.kill:
-        robot, _, secs = args.kill.partition("@")
-        kill = (robot, float(secs))
+    if not args.time_limit > 0:
+        p.error(f"--time-limit must be > 0, got {args.time_limit}")
     try:
-        code, _ = run_mission(args.team, args.run_dir, args.time_limit, kill)
-    except (team_mod.TeamFileError, LaunchError) as exc:
-        logger.error("%s", exc)
-        return 2
-    except Exception as exc:
-        from planner_core.errors import PlannerError
-        if isinstance(exc, PlannerError):
-            logger.error("%s", exc)
-            return 2
-        raise
+        kill = parse_kill(args.kill) if args.kill else None
+    except ValueError as exc:
+        p.error(str(exc))
+    code, _ = run_mission(args.team, args.run_dir, args.time_limit, kill)
     return code
 
 

@@ -1,7 +1,8 @@
 # One robot's broadcast per communication round of the distributed cluster auction
 # (paper §V-A: current and next cluster, the bid of eq. 18 and the 'taken' list), plus
 # what dhc's release rule needs: per-claim last-heard stamps and the 'sensed' list.
-# Maps 1:1 onto planner_core.auction_messages.AuctionMessage. Published on
+# Maps 1:1 onto planner_core.auction_messages.AuctionMessage, except 'completed' (a
+# report for monitors, not read by the auction). Published on
 # "auction/state"; teammates subscribe to /<robot>/auction/state.
 std_msgs/Header header
 string robot_id
@@ -28,3 +29,6 @@ bool[] claim_busy
 float64[] claim_stamps
 # Clusters the sender knows to be completed (never sensed again).
 int32[] sensed
+# Clusters the sender itself declared completed, in the order it declared them (the
+# cumulative record monitors use to tell who sensed what; AuctionRobot.completed).
+int32[] completed

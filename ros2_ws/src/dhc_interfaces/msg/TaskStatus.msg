@@ -20,3 +20,7 @@ bool finished
 geometry_msgs/Point position
 # Total distance driven so far, m.
 float64 distance_m
+# True once the robot's sensing pipeline is up: motion-capture pose, pan angle, the
+# stereo capture service and the landmark filter have all been heard. The auction
+# coordinator does not start the auction before its navigator reports ready.
+bool ready

@@ -55,5 +55,9 @@ navigator:
   sidestep_m: 0.1
   # task_status rate when nothing changes [Hz]
   status_rate_hz: 5.0
+  # the driven distance is summed in straight pieces at least this long [m]
+  distance_step_m: 0.02
+  # motion after the last non-zero cmd_vel still counts as driven distance [s]
+  motion_coast_s: 0.3
   # a waypoint not reached in this long (blocked, e.g. by a failed robot) is given up: observe from where the robot is and go on [s]
   waypoint_timeout_s: 15.0

@@ -13,6 +13,12 @@
 Subscribes ``mocap/pose`` (PoseStamped), ``auction/task`` (NavigationTask, latched),
 ``joint_states``, ``landmarks/estimates`` and the teammates' ``/<mate>/task_status``;
 publishes ``cmd_vel`` (Twist), ``pan/command`` (Float64, rad) and ``task_status``.
+
+``task_status`` (at ``status_rate_hz`` and on every change) carries ``ready`` once the
+pose, the pan angle, the capture service and the filter's estimates have all been heard
+(the auction coordinator starts only then), and ``distance_m``: the path driven, counted
+only while the navigator commands motion (and ``motion_coast_s`` after), in steps of at
+least ``distance_step_m``, so motion-capture noise on a standing robot never adds to it.
 """
 import math
 import time
@@ -58,6 +64,8 @@ PARAMETERS = {
     "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]"),
     "sidestep_m": (0.10, "sideways step of the second and third retries [m]"),
     "status_rate_hz": (5.0, "task_status rate when nothing changes [Hz]"),
+    "distance_step_m": (0.02, "the driven distance is summed in straight pieces at least this long [m]"),
+    "motion_coast_s": (0.3, "motion after the last non-zero cmd_vel still counts as driven distance [s]"),
     "waypoint_timeout_s": (15.0, "a waypoint not reached in this long (blocked, e.g. by a failed robot) "
                                  "is given up: observe from where the robot is and go on [s]"),
 }
@@ -93,7 +101,10 @@ class Navigator(Node):
         self.mates = {}
         self.task = None
         self.distance = 0.0
-        self.last_xy = None
+        self.anchor_xy = None                   # start of the distance piece being measured
+        self.moving_until = -math.inf           # monotonic time the commanded motion ends
+        self.was_moving = False
+        self.estimates_heard = False
         self._reset_progress()
         cb = ReentrantCallbackGroup()
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", RELIABLE)
@@ -119,20 +130,29 @@ class Navigator(Node):
         q = msg.pose.orientation
         yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
         self.pose = (msg.pose.position.x, msg.pose.position.y, yaw)
-        xy = np.array(self.pose[:2])
-        if self.last_xy is not None:
-            step = float(np.linalg.norm(xy - self.last_xy))
-            if step > 0.002:          # ignore motion-capture jitter
+        self._count_distance(np.array(self.pose[:2]))
+
+    def _count_distance(self, xy):
+        """Add the driven path: only while motion is commanded, in pieces >= distance_step_m."""
+        moving = time.monotonic() <= self.moving_until
+        if self.anchor_xy is None:
+            self.anchor_xy = xy
+        step = float(np.linalg.norm(xy - self.anchor_xy))
+        if moving and step >= self.p["distance_step_m"]:
+            self.distance += step
+            self.anchor_xy = xy
+        elif not moving:
+            if self.was_moving:               # the last piece of a motion that just ended
                 self.distance += step
-                self.last_xy = xy
-        else:
-            self.last_xy = xy
+            self.anchor_xy = xy
+        self.was_moving = moving
 
     def _on_joints(self, msg):
         if msg.position:
             self.pan = float(msg.position[0])
 
     def _on_estimates(self, msg):
+        self.estimates_heard = True
         for e in msg.estimates:
             self.counts[int(e.landmark_id)] = int(e.n_observations)
             if e.n_observations > 0:
@@ -277,7 +297,14 @@ class Navigator(Node):
         if v == 0.0 and 0.0 < abs(w) < self.p["min_turn_rate_radps"]:
             w = math.copysign(self.p["min_turn_rate_radps"], w)
         t.linear.x, t.angular.z = float(v), float(w)
+        if v != 0.0 or w != 0.0:
+            self.moving_until = time.monotonic() + self.p["motion_coast_s"]
         return t
+
+    def ready(self):
+        """Pose, pan angle, capture service and the filter's estimates all heard."""
+        return (self.pose is not None and self.pan is not None and self.estimates_heard
+                and self.capture.service_is_ready())
 
     def _pan_goal(self, landmark):
         x, y, yaw = self.pose
@@ -375,6 +402,7 @@ class Navigator(Node):
         if self.pose is not None:
             m.position.x, m.position.y = float(self.pose[0]), float(self.pose[1])
         m.distance_m = float(self.distance)
+        m.ready = bool(self.ready())
         self.status_pub.publish(m)
 
     def on_process_exit(self):

@@ -1,5 +1,6 @@
 """Shared helpers of the dhc ROS 2 nodes."""
 import signal
+import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -52,38 +53,71 @@ def lifecycle_autostart(node):
     return node.trigger_activate() == TransitionCallbackReturn.SUCCESS
 
 
+class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor whose ``shutdown`` lets its worker threads finish first.
+
+    rclpy's (Jazzy 7.1) ``MultiThreadedExecutor.shutdown`` destroys the executor's guard
+    condition (``Executor.shutdown``) *before* it waits for its thread pool; a handler
+    still queued there that finds its callback group busy then triggers the destroyed
+    guard condition and its task fails with ``InvalidHandle: cannot use Destroyable because
+    destruction was requested`` ("The following exception was never retrieved" at exit).
+    Draining the pool first removes that race; what is queued still runs.
+    """
+
+    def shutdown(self, timeout_sec=None, **kwargs):
+        self._executor.shutdown(wait=True)
+        return super().shutdown(timeout_sec, **kwargs)
+
+
 def run_node(factory, args=None, threads=2):
     """Standard ``main()``: init, build the node, spin, shut down cleanly on SIGINT/SIGTERM.
 
-    Returns 0 after a requested shutdown (Ctrl-C, SIGTERM, the launcher's SIGINT); a
-    second signal during the clean-up is ignored so the clean-up (e.g. stopping the
-    wheels) always finishes.
+    The order of the shutdown matters and is always the same:
+
+    1. SIGINT or SIGTERM only *requests* the stop (our handler; rclpy's own handler, which
+       would invalidate the context under callbacks still running, is not installed);
+       the spin loop sees the request within 0.1 s;
+    2. the executor is shut down, which waits for every callback still running in its
+       worker threads (so no callback can touch a port, publisher or timer after this);
+    3. the node's ``on_process_exit()`` runs (e.g. stop the wheels, close the port), with
+       nothing else touching the hardware;
+    4. the node is destroyed and rclpy shut down.
+
+    A second signal during the clean-up is ignored so the clean-up always finishes.
+    Returns 0 after a requested shutdown.
     """
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, lambda *a: rclpy.try_shutdown())
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def _request_stop(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
     node = executor = None
     try:
         node = factory()
-        executor = SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(num_threads=threads)
+        executor = SingleThreadedExecutor() if threads <= 1 else DrainingMultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
     except Exception:
-        # While the context shuts down (SIGINT) the executor can still try to take a
-        # message and rclpy raises from its C layer: that is a clean shutdown, anything
-        # raised while the context is still valid is a real error.
+        # Raised while the context is shut down from outside (try_shutdown elsewhere): a
+        # clean shutdown; anything raised while the context is still valid is a real error.
         if rclpy.ok():
             raise
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         try:
+            if executor is not None:
+                executor.shutdown(timeout_sec=5.0)
             shutdown = getattr(node, "on_process_exit", None)
             if shutdown is not None:
                 shutdown()
-            if executor is not None:
-                executor.shutdown()
             if node is not None:
                 node.destroy_node()
         finally:

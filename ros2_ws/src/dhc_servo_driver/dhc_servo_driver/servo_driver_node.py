@@ -6,6 +6,7 @@ All hardware access goes through :mod:`dhc_hardware` (factory + PanServoDriver);
 node only maps topics and parameters to calls.
 """
 import math
+import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -40,6 +41,10 @@ class ServoDriverNode(LifecycleNode):
         self.p = declare_parameters(self, PARAMETERS)
         self.active = False                     # lifecycle state "active": commands are executed
         self.driver = None
+        # one bus, several executor threads (timers, the command subscription, lifecycle
+        # services): every use of the driver holds this lock, so no transition can close
+        # the port under a transaction in flight
+        self._io = threading.Lock()
         self.errors = 0
         self.rejected = 0
         self._timers = []
@@ -61,8 +66,9 @@ class ServoDriverNode(LifecycleNode):
         from dhc_hardware.errors import HardwareError
         from dhc_hardware.factory import open_servo_driver
         try:
-            self.driver = open_servo_driver(self.p)
-            self.driver.configure(profile_velocity_rad_s=self.p["profile_velocity_rad_s"])
+            with self._io:
+                self.driver = open_servo_driver(self.p)
+                self.driver.configure(profile_velocity_rad_s=self.p["profile_velocity_rad_s"])
         except (HardwareError, OSError) as exc:
             self.get_logger().warning(f"cannot configure the servo: {exc}",
                                       throttle_duration_sec=10.0)
@@ -95,12 +101,13 @@ class ServoDriverNode(LifecycleNode):
         self._close()
 
     def _close(self):
-        if self.driver is not None:
-            try:
-                self.driver.close()
-            except OSError:
-                pass
-            self.driver = None
+        with self._io:
+            if self.driver is not None:
+                try:
+                    self.driver.close()
+                except OSError:
+                    pass
+                self.driver = None
 
     # callbacks -------------------------------------------------------------------------
     def _on_command(self, msg):
@@ -109,13 +116,14 @@ class ServoDriverNode(LifecycleNode):
                                       throttle_duration_sec=5.0)
             return
         from dhc_hardware.errors import HardwareConfigError, HardwareError
-        if self.driver is None:
-            self.get_logger().warning("pan command while the servo is not configured; dropped",
-                                      throttle_duration_sec=5.0)
-            return
         goal = float(msg.data)
         try:
-            self.driver.set_goal(goal)
+            with self._io:
+                if self.driver is None:
+                    self.get_logger().warning("pan command while the servo is not configured; dropped",
+                                              throttle_duration_sec=5.0)
+                    return
+                self.driver.set_goal(goal)
         except HardwareConfigError as exc:
             self.rejected += 1
             self.get_logger().warning(f"pan goal {goal!r} rejected: {exc}")
@@ -125,11 +133,14 @@ class ServoDriverNode(LifecycleNode):
 
     def _publish_state(self):
         from dhc_hardware.errors import HardwareError
-        if self.driver is None or not self.active:
+        if not self.active:
             return
         try:
-            pos = self.driver.present_position()
-            vel = self.driver.present_velocity()
+            with self._io:
+                if self.driver is None:
+                    return
+                pos = self.driver.present_position()
+                vel = self.driver.present_velocity()
         except (HardwareError, OSError) as exc:
             self.errors += 1
             self.get_logger().warning(f"servo read failed: {exc}", throttle_duration_sec=2.0)
@@ -146,10 +157,11 @@ class ServoDriverNode(LifecycleNode):
             return
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        if self.driver is None:
+        with self._io:
+            st = self.driver.status() if self.driver is not None else None
+        if st is None:
             level, message, values = DiagnosticStatus.ERROR, "not connected", {}
         else:
-            st = self.driver.status()
             values = {k: getattr(st, k) for k in st.__dataclass_fields__}
             level = DiagnosticStatus.OK if not getattr(st, "last_hardware_error", 0) else DiagnosticStatus.WARN
             message = "ok" if level == DiagnosticStatus.OK else "hardware error reported"
