@@ -9,7 +9,9 @@
 * a motion-capture pose per robot on ``/<robot>/mocap/pose`` (geometry_msgs/PoseStamped,
   map frame, like the lab's OptiTrack, §VII), with configurable noise;
 * what the fake cameras need to render: ``/<robot>/fake/base_truth`` (PoseStamped) and
-  ``/<robot>/fake/pan_truth`` (std_msgs/Float64, rad);
+  ``/<robot>/fake/pan_truth`` (sensor_msgs/JointState, joint ``pan_joint``, rad), both
+  with the stamp of the mocap pose of the same instant (the cameras render the world as
+  it was at their image stamp);
 * fault injection for tests: ``/fake_world/fault`` (std_msgs/String
   ``"<robot> <fault> <value>"`` with fault in wheel_drop, cliff, bump, garbage, stall,
   unplug, replug).
@@ -22,7 +24,8 @@ import pathlib
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from std_msgs.msg import Float64, String
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray
 from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
@@ -83,7 +86,7 @@ class FakeWorld(Node):
             self.pubs[name] = (
                 self.create_publisher(PoseStamped, f"/{name}/mocap/pose", RELIABLE),
                 self.create_publisher(PoseStamped, f"/{name}/fake/base_truth", RELIABLE),
-                self.create_publisher(Float64, f"/{name}/fake/pan_truth", RELIABLE),
+                self.create_publisher(JointState, f"/{name}/fake/pan_truth", RELIABLE),
             )
         self.create_subscription(String, "/fake_world/fault", self._on_fault, RELIABLE)
         self.create_timer(1.0 / float(self.p["mocap_rate_hz"]), self._publish)
@@ -141,7 +144,11 @@ class FakeWorld(Node):
             nx, ny = self.rng.normal(0.0, sp, 2) if sp > 0 else (0.0, 0.0)
             nyaw = self.rng.normal(0.0, sr) if sr > 0 else 0.0
             mocap.publish(self._pose_msg(stamp, x + nx, y + ny, yaw + nyaw))
-            pan.publish(Float64(data=float(self.servos[name].angle())))
+            js = JointState()
+            js.header.stamp = stamp
+            js.name = ["pan_joint"]
+            js.position = [float(self.servos[name].angle())]
+            pan.publish(js)
 
     def _on_fault(self, msg):
         parts = msg.data.split()

@@ -39,6 +39,8 @@ navigator:
   pan_settle_s: 0.2
   # give up pointing after this long and capture anyway [s]
   pan_timeout_s: 4.0
+  # name of the pan joint in joint_states
+  pan_joint: pan_joint
   # rig pan axis offset ahead of the robot centre [m]
   rig_forward_m: 0.0
   # stereo capture service timeout [s]
@@ -55,6 +57,10 @@ navigator:
   sidestep_m: 0.1
   # task_status rate when nothing changes [Hz]
   status_rate_hz: 5.0
+  # planned paths keep this much more than robot + landmark radius from every ball [m]
+  path_clearance_m: 0.05
+  # an intermediate point of a planned path is passed within this distance [m]
+  via_tolerance_m: 0.06
   # the driven distance is summed in straight pieces at least this long [m]
   distance_step_m: 0.02
   # motion after the last non-zero cmd_vel still counts as driven distance [s]

@@ -6,9 +6,17 @@
   the prior mean before the first observation; the goal is fixed when pointing starts),
   waits until the servo has read on target continuously for ``pan_settle_s``, and
   triggers a stereo capture (``stereo/capture``, std_srvs/Trigger);
-* transit / depot: straight line to the target, with the potential field keeping clear
-  of landmarks and other robots;
+* transit / depot: to the target, with the potential field keeping clear of landmarks
+  and other robots;
 * done: stop.
+
+Every segment (to the next waypoint, entry point or the depot) is planned around the
+landmarks first (:func:`dhc_navigation.path_planner.plan_path`: shortest path keeping
+``robot_radius_m + landmark_radius_m + path_clearance_m`` from every ball), so a ball on
+the straight line is driven around. A segment not finished in ``waypoint_timeout_s`` is
+planned again around the teammates' last positions too (a stopped or failed robot in
+the way); a busy waypoint still blocked after that is observed from where the robot is,
+a transit or depot target is never given up (the auction needs the robot there).
 
 Subscribes ``mocap/pose`` (PoseStamped), ``auction/task`` (NavigationTask, latched),
 ``joint_states``, ``landmarks/estimates`` and the teammates' ``/<mate>/task_status``;
@@ -33,6 +41,7 @@ from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import LandmarkEstimateArray, NavigationTask, TaskStatus
 from dhc_navigation.controller import ControllerParams, SettleTimer, WaypointController, wrap_angle
+from dhc_navigation.path_planner import plan_path
 from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
 
 PARAMETERS = {
@@ -55,6 +64,7 @@ PARAMETERS = {
     "pan_tolerance_rad": (0.0175, "servo pointing accuracy required before a capture [rad] (paper: 1 deg)"),
     "pan_settle_s": (0.2, "the servo must read on target continuously this long before a capture [s]"),
     "pan_timeout_s": (4.0, "give up pointing after this long and capture anyway [s]"),
+    "pan_joint": ("pan_joint", "name of the pan joint in joint_states"),
     "rig_forward_m": (0.0, "rig pan axis offset ahead of the robot centre [m]"),
     "capture_timeout_s": (5.0, "stereo capture service timeout [s]"),
     "captures_per_observation": (1, "stereo captures at each observation waypoint"),
@@ -64,6 +74,8 @@ PARAMETERS = {
     "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]"),
     "sidestep_m": (0.10, "sideways step of the second and third retries [m]"),
     "status_rate_hz": (5.0, "task_status rate when nothing changes [Hz]"),
+    "path_clearance_m": (0.05, "planned paths keep this much more than robot + landmark radius from every ball [m]"),
+    "via_tolerance_m": (0.06, "an intermediate point of a planned path is passed within this distance [m]"),
     "distance_step_m": (0.02, "the driven distance is summed in straight pieces at least this long [m]"),
     "motion_coast_s": (0.3, "motion after the last non-zero cmd_vel still counts as driven distance [s]"),
     "waypoint_timeout_s": (15.0, "a waypoint not reached in this long (blocked, e.g. by a failed robot) "
@@ -148,8 +160,15 @@ class Navigator(Node):
         self.was_moving = moving
 
     def _on_joints(self, msg):
-        if msg.position:
-            self.pan = float(msg.position[0])
+        names = list(msg.name)
+        if self.p["pan_joint"] in names:
+            k = names.index(self.p["pan_joint"])
+        elif not names and len(msg.position) == 1:
+            k = 0                               # an unnamed single joint is the pan
+        else:
+            return
+        if k < len(msg.position):
+            self.pan = float(msg.position[k])
 
     def _on_estimates(self, msg):
         self.estimates_heard = True
@@ -190,6 +209,8 @@ class Navigator(Node):
         self.finished = False
         self.phase = "drive"
         self.phase_since = time.monotonic()
+        self.route = None                       # via points to the current target (None: plan next tick)
+        self.replans = 0
         self.captures_done = 0
         self.capture_future = None
         self.retries = 0
@@ -219,14 +240,12 @@ class Navigator(Node):
             self._finish()
             return
         if self.phase == "drive":
-            v, w, reached = self.controller.command(self.pose, self.waypoints[self.index], self.dt,
-                                                    self._obstacles())
+            target = self._drive_target()
+            if target is None:
+                return
+            v, w, reached = self.controller.command(self.pose, target, self.dt, self._obstacles())
             if not reached and time.monotonic() - self.phase_since > self.p["waypoint_timeout_s"]:
-                self.get_logger().warning(
-                    f"waypoint {self.index} {self.waypoints[self.index].round(3).tolist()} not reached in "
-                    f"{self.p['waypoint_timeout_s']} s (blocked?); continuing from "
-                    f"({self.pose[0]:.3f}, {self.pose[1]:.3f})")
-                reached = True
+                reached = self._blocked()
             if reached:
                 self._stop()
                 self.controller.reset()
@@ -289,6 +308,43 @@ class Navigator(Node):
             elif time.monotonic() - self.phase_since > self.p["capture_timeout_s"]:
                 self.get_logger().error("capture timed out; moving on")
                 self._advance()
+
+    def _plan(self, goal, around_mates=False):
+        """Via points to ``goal`` around the landmarks (and the teammates), goal excluded."""
+        obstacles = np.array([[m[0], m[1], self.p["landmark_radius_m"]] for m in self.estimates.values()]).reshape(-1, 3)
+        if around_mates and self.mates:
+            mates = np.array([[x, y, self.p["robot_radius_m"]] for x, y in self.mates.values()])
+            obstacles = np.vstack([obstacles, mates])
+        path = plan_path(self.pose[:2], goal, obstacles, self.p["robot_radius_m"] + self.p["path_clearance_m"])
+        return [tuple(p) for p in path[:-1]]
+
+    def _drive_target(self):
+        """The point to drive to now: the next via point of the planned route, else the waypoint."""
+        goal = self.waypoints[self.index]
+        if self.route is None:
+            self.route = self._plan(goal)
+        while self.route and math.dist(self.pose[:2], self.route[0]) <= self.p["via_tolerance_m"]:
+            self.route.pop(0)
+            self.controller.reset()
+        return self.route[0] if self.route else goal
+
+    def _blocked(self):
+        """The current segment timed out; returns whether to treat the waypoint as reached."""
+        busy = self.task.mode == NavigationTask.MODE_BUSY
+        goal = self.waypoints[self.index].round(3).tolist()
+        if self.replans == 0 or not busy:
+            self.replans += 1
+            self.route = self._plan(self.waypoints[self.index], around_mates=True)
+            self.phase_since = time.monotonic()
+            self.controller.reset()
+            self.get_logger().warning(
+                f"waypoint {self.index} {goal} not reached in {self.p['waypoint_timeout_s']} s (blocked?); "
+                f"planned again around the teammates ({len(self.route)} via points, attempt {self.replans})")
+            return False
+        self.get_logger().warning(
+            f"waypoint {self.index} {goal} still not reached after re-planning; observing from "
+            f"({self.pose[0]:.3f}, {self.pose[1]:.3f})")
+        return True
 
     def _twist(self, v, w):
         t = Twist()
@@ -358,6 +414,7 @@ class Navigator(Node):
     def _advance(self):
         self.index += 1
         self.phase, self.phase_since = "drive", time.monotonic()
+        self.route, self.replans = None, 0
         if self.index >= len(self.waypoints):
             self._finish()
         self._publish_status()

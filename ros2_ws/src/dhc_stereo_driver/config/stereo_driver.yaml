@@ -41,6 +41,8 @@ stereo_driver:
   seed: 0
   # frame timeout [s]
   timeout_s: 1.0
+  # fake hardware: wait at most this long for the world's truth at the image stamp [s]
+  truth_wait_s: 1.0
   # continuous capture rate [Hz]; 0 = only on stereo/capture
   rate_hz: 0.0
   # frame id of the images (optical frame, mid-baseline)

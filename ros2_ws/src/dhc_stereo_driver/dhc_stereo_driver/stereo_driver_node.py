@@ -9,8 +9,15 @@ Backends (selected by :func:`dhc_hardware.factory.open_stereo_capture`):
 ``genicam`` (Flea3 through a GenTL producer), ``opencv`` (UVC), and with
 ``use_fake_hardware`` the synthetic renderer, which renders the fake world's balls
 (``/fake_world/landmarks``) from the TRUE rig pose (``fake/base_truth`` +
-``fake/pan_truth``), so the images carry the errors a real robot would see.
+``fake/pan_truth``), so the images carry the errors a real robot would see. A fake pair
+shows the world as it was at its image stamp, like a real exposure: the capture waits
+(at most ``truth_wait_s``) until the fake world's truth stamped at or after that instant
+has arrived and renders from the truth interpolated there, however late the messages
+come on a loaded machine.
 """
+import bisect
+import collections
+import time
 import threading
 
 import numpy as np
@@ -19,7 +26,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Float64
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import LandmarkEstimateArray
@@ -46,6 +53,7 @@ PARAMETERS = {
     "render_supersample": (8, "synthetic anti-aliasing supersampling factor"),
     "seed": (0, "seed of the synthetic sensor noise"),
     "timeout_s": (1.0, "frame timeout [s]"),
+    "truth_wait_s": (1.0, "fake hardware: wait at most this long for the world's truth at the image stamp [s]"),
     "rate_hz": (0.0, "continuous capture rate [Hz]; 0 = only on stereo/capture"),
     "frame_id": ("stereo_optical", "frame id of the images (optical frame, mid-baseline)"),
 }
@@ -65,8 +73,9 @@ class StereoDriver(Node):
         self.capture = None
         self.frames = 0
         self.failures = 0
-        self._truth_base = None
-        self._truth_pan = None
+        self._truth = {"base": collections.deque(maxlen=500), "pan": collections.deque(maxlen=500)}
+        self._truth_lock = threading.Lock()
+        self._capture_ns = None
         cb = ReentrantCallbackGroup()
         self.pubs = (self.create_publisher(Image, "stereo/left/image_raw", IMAGES),
                      self.create_publisher(Image, "stereo/right/image_raw", IMAGES),
@@ -76,7 +85,7 @@ class StereoDriver(Node):
         if self.p["use_fake_hardware"]:
             self.create_subscription(PoseStamped, "fake/base_truth", self._on_base_truth, RELIABLE,
                                      callback_group=cb)
-            self.create_subscription(Float64, "fake/pan_truth", self._on_pan_truth, RELIABLE, callback_group=cb)
+            self.create_subscription(JointState, "fake/pan_truth", self._on_pan_truth, RELIABLE, callback_group=cb)
             self.create_subscription(LandmarkEstimateArray, "/fake_world/landmarks", self._on_world,
                                      LATCHED, callback_group=cb)
         else:
@@ -112,19 +121,55 @@ class StereoDriver(Node):
     def _on_base_truth(self, msg):
         q = msg.pose.orientation
         yaw = float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
-        self._truth_base = (msg.pose.position.x, msg.pose.position.y, yaw)
+        self._add_truth("base", msg.header.stamp, (msg.pose.position.x, msg.pose.position.y, yaw))
 
     def _on_pan_truth(self, msg):
-        self._truth_pan = float(msg.data)
+        if msg.position:
+            self._add_truth("pan", msg.header.stamp, (float(msg.position[0]),))
+
+    def _add_truth(self, kind, stamp, value):
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        with self._truth_lock:
+            hist = self._truth[kind]
+            if not hist or ns > hist[-1][0]:
+                hist.append((ns, value))
+
+    def _truth_at(self, kind, ns):
+        """Truth of ``kind`` linearly interpolated at ``ns`` (angles unwrapped), or None."""
+        with self._truth_lock:
+            hist = list(self._truth[kind])
+        stamps = [h[0] for h in hist]
+        k = bisect.bisect_left(stamps, ns)
+        if k >= len(hist):
+            return None                       # not arrived yet
+        if k == 0 or stamps[k] == ns:
+            return hist[k][1]
+        (t0, a), (t1, b) = hist[k - 1], hist[k]
+        w = (ns - t0) / (t1 - t0)
+        out = []
+        for i, (u, v) in enumerate(zip(a, b)):
+            if (kind == "base" and i == 2) or kind == "pan":
+                v = u + float(np.arctan2(np.sin(v - u), np.cos(v - u)))
+            out.append(u + w * (v - u))
+        return tuple(out)
 
     def _truth_rig_pose(self):
+        """The true rig pose at the stamp of the pair being captured (fake hardware)."""
         from dhc_hardware.vision.rig import RigMount, RigPose
-        if self._truth_base is None or self._truth_pan is None:
-            raise RuntimeError("no ground-truth pose from the fake world yet")
-        x, y, yaw = self._truth_base
+        ns = self._capture_ns
+        deadline = time.monotonic() + self.p["truth_wait_s"]
+        while True:
+            base, pan = self._truth_at("base", ns), self._truth_at("pan", ns)
+            if base is not None and pan is not None:
+                break
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no ground truth of the fake world at the image stamp within "
+                                   f"{self.p['truth_wait_s']} s")
+            time.sleep(0.005)
+        x, y, yaw = base
         mount = RigMount(height=self.p["mount_height_m"], forward_offset=self.p["mount_forward_m"],
                          tilt=self.p["mount_tilt_rad"])
-        return RigPose.from_robot(x, y, yaw, self._truth_pan, mount)
+        return RigPose.from_robot(x, y, yaw, pan[0], mount)
 
     # capture ---------------------------------------------------------------------------------
     def _grab_and_publish(self):
@@ -135,13 +180,15 @@ class StereoDriver(Node):
             return False, "waiting: camera not ready"
         if self.pubs[0].get_subscription_count() == 0 or self.pubs[1].get_subscription_count() == 0:
             return False, "waiting: no subscriber for the images yet"
+        now = self.get_clock().now()
+        self._capture_ns = now.nanoseconds          # the exposure instant (fake: render the truth here)
         try:
             frame = cap.grab(timeout_s=self.p["timeout_s"])
         except CameraError as exc:
             self.failures += 1
             self.get_logger().warning(f"capture failed: {exc}", throttle_duration_sec=2.0)
             return False, str(exc)
-        stamp = self.get_clock().now().to_msg()
+        stamp = now.to_msg() if self.p["use_fake_hardware"] else self.get_clock().now().to_msg()
         for pub, img in ((self.pubs[0], frame.left), (self.pubs[1], frame.right)):
             pub.publish(self._image_msg(img, stamp))
         for pub, info in ((self.pubs[2], self.infos[0]), (self.pubs[3], self.infos[1])):

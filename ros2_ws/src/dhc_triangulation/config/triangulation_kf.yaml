@@ -51,3 +51,7 @@ triangulation_kf:
   rig_still_max_pan_rad: 0.01
   # world frame id
   map_frame: map
+  # name of the pan joint in joint_states
+  pan_joint: pan_joint
+  # wait at most this long for the pose and pan angle at an image's stamp [s]
+  input_wait_s: 1.0

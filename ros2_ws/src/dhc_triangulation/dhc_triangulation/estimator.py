@@ -276,6 +276,10 @@ class StampedHistory:
         self.horizon_ns = horizon_ns
         self.samples = collections.deque()
 
+    def newest_stamp(self):
+        """Largest stamp held, ns, or None when empty."""
+        return max((t for t, _ in self.samples), default=None)
+
     def add(self, stamp_ns, value):
         self.samples.append((stamp_ns, value))
         while self.samples and self.samples[0][0] < stamp_ns - self.horizon_ns:

@@ -10,6 +10,13 @@ and ``landmarks/estimates`` (LandmarkEstimateArray) after each update and at 1 H
 Rejected measurements (NaN, disparity, outside the image or the calibration, beyond
 ``max_range_m``, innovation outside the gate, unknown colour) are logged with the
 reason and counted; they never reach the filter.
+
+A pair is decided only from inputs stamped at or before the image, and only once they
+have all arrived (like a tf2 message filter): it waits until a motion-capture pose and a
+pan angle stamped at or after the image stamp are in, so that the rig-moving check sees
+the whole window and a replay of the same inputs makes the same decisions. A pair whose
+inputs are still missing after ``input_wait_s`` is rejected (``inputs_late``). The pan
+angle is the ``pan_joint`` entry of ``joint_states``, by name.
 """
 import collections
 import math
@@ -50,6 +57,8 @@ PARAMETERS = {
     "rig_still_max_yaw_rad": (0.02, "largest motion-capture yaw change allowed in the window [rad]"),
     "rig_still_max_pan_rad": (0.01, "largest pan-angle change allowed in the window [rad]"),
     "map_frame": ("map", "world frame id"),
+    "pan_joint": ("pan_joint", "name of the pan joint in joint_states"),
+    "input_wait_s": (1.0, "wait at most this long for the pose and pan angle at an image's stamp [s]"),
 }
 
 
@@ -69,6 +78,7 @@ class TriangulationKf(Node):
         self.poses = StampedHistory()          # mocap (x, y, yaw) by stamp
         self.pans = StampedHistory()           # pan angle by stamp
         self.pending = {}
+        self.waiting = collections.deque()     # complete pairs waiting for their pose / pan
         self._rejection_log = {}
         self.latencies = collections.deque(maxlen=1000)
         self.obs_pub = self.create_publisher(StereoObservation, "landmarks/observations", RELIABLE)
@@ -78,14 +88,40 @@ class TriangulationKf(Node):
         self.create_subscription(Image, "stereo/left/image_raw", lambda m: self._on_image(0, m), IMAGES)
         self.create_subscription(Image, "stereo/right/image_raw", lambda m: self._on_image(1, m), IMAGES)
         self.create_timer(1.0, self._publish_estimates)
+        self.create_timer(0.05, self._drain)
 
     def _on_pose(self, msg):
         self.poses.add(stamp_ns(msg.header), (msg.pose.position.x, msg.pose.position.y,
                                                yaw_of(msg.pose.orientation)))
+        self._drain()
 
     def _on_joints(self, msg):
-        if msg.position:
-            self.pans.add(stamp_ns(msg.header), float(msg.position[0]))
+        names = list(msg.name)
+        if self.p["pan_joint"] in names:
+            k = names.index(self.p["pan_joint"])
+        elif not names and len(msg.position) == 1:
+            k = 0                               # an unnamed single joint is the pan
+        else:
+            return
+        if k < len(msg.position):
+            self.pans.add(stamp_ns(msg.header), float(msg.position[k]))
+            self._drain()
+
+    def _drain(self):
+        """Process the waiting pairs whose pose and pan at the image stamp have arrived."""
+        while self.waiting:
+            left, right, t_received = self.waiting[0]
+            stamp = stamp_ns(left.header)
+            newest = (self.poses.newest_stamp(), self.pans.newest_stamp())
+            ready = all(t is not None and t >= stamp for t in newest)
+            if not ready and time.monotonic() - t_received < self.p["input_wait_s"]:
+                return
+            self.waiting.popleft()
+            if not ready:
+                self._log_rejection(Rejected("inputs_late", f"no pose / pan angle stamped at or after the "
+                                                           f"image within {self.p['input_wait_s']} s"))
+                continue
+            self._process(left, right, t_received)
 
     def _on_image(self, side, msg):
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -93,7 +129,8 @@ class TriangulationKf(Node):
         pair[side] = msg
         if pair[0] is not None and pair[1] is not None:
             del self.pending[key]
-            self._process(pair[0], pair[1], pair[2])
+            self.waiting.append((pair[0], pair[1], pair[2]))
+            self._drain()
         for k in [k for k, v in self.pending.items() if time.monotonic() - v[2] > 5.0]:
             del self.pending[k]           # half pairs never completed
             self._log_rejection(Rejected("unpaired_image", "no image of the other camera within 5 s"))
