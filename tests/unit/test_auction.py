@@ -397,3 +397,31 @@ def test_lost_messages_can_make_two_busy_then_the_lower_claim_aborts(tasks):
     ab = [e for e in b.pop_events() if e.kind == "aborted"]
     assert ab and ab[0].detail == "outbid" and ab[0].other == 0
     assert b.next_cluster in (1, 2) and b.completed == ()
+
+
+# ---------------------------------------------------------------- navigator's word (path_finished)
+def test_zero_length_trajectory_is_done_only_when_the_navigator_says_so():
+    """A cluster observed twice from its entry pose has L = 0: arc length alone would call it
+    done at the first step, before a single observation (the ROS coordinator passes the
+    navigator's 'finished')."""
+    only = ClusterTask.build(0, [_traj(0, [[1, 0], [1, 0], [1, 0]], [True, True, True], [5, 5, 5])], [5])
+    r = robot([only], start=(1.0, 0.0))
+    t, _ = run_alone(r, until=lambda r: r.phase == "busy")
+    for k in range(5):                           # navigator still observing: never done
+        cmd = r.step(t + k, r.position, 0.0, path_finished=False)
+        r.communicate(t + k + 0.5)
+        assert r.phase == "busy" and r.completed == () and cmd.mode == "busy"
+    r.step(t + 10, r.position, 0.0, path_finished=True)
+    r.communicate(t + 10.5)
+    assert r.completed == (0,) and r.phase != "busy"
+
+
+def test_arc_at_the_end_without_the_navigators_word_is_not_done(tasks):
+    r = robot(tasks, start=(30.0, 0.0))            # c2: L = 3
+    t, _ = run_alone(r, until=lambda r: r.phase == "busy" and r.current_cluster == 2)
+    r.step(t, (33.0, 0.0), 3.0, path_finished=False)
+    r.communicate(t + 0.5)
+    assert r.current_cluster == 2 and 2 not in r.sensed
+    r.step(t + 1, (33.0, 0.0), 3.0, path_finished=True)
+    r.communicate(t + 1.5)
+    assert r.completed == (2,)

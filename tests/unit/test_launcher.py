@@ -22,7 +22,8 @@ def fake_executables(tmp_path, monkeypatch):
     wait = tmp_path / "wait"
     wait.write_text("#!/bin/sh\ntrap 'echo got SIGINT; exit 0' INT\nwhile true; do sleep 0.05; done\n")
     stubborn = tmp_path / "stubborn"
-    stubborn.write_text("#!/bin/sh\ntrap '' INT TERM\nwhile true; do sleep 0.05; done\n")
+    stubborn.write_text("#!/bin/sh\ntrap '' INT TERM\ntrap 'echo stacks dumped' USR1\necho ready\n"
+                        "while true; do sleep 0.05; done\n")
     for p in (crash, wait, stubborn):
         p.chmod(p.stat().st_mode | stat.S_IEXEC)
     table = {"crash": crash, "wait": wait, "stubborn": stubborn}
@@ -49,10 +50,14 @@ def test_dead_node_is_reported_with_its_log(tmp_path, fake_executables, caplog):
 
 def test_stop_escalates_to_sigkill(tmp_path, fake_executables):
     sup = launcher.Supervisor([NodeSpec("p", "stubborn", "s", "/r2", {})], tmp_path / "run").start()
-    time.sleep(0.2)
+    log = tmp_path / "run" / "logs" / "r2__s.log"
+    deadline = time.monotonic() + 10
+    while "ready" not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.02)
     t0 = time.monotonic()
     codes = sup.stop(grace_s=0.5)
     assert codes["/r2/s"] == -signal.SIGKILL
+    assert "stacks dumped" in log.read_text()     # SIGUSR1 before SIGKILL: a hang explains itself
     assert time.monotonic() - t0 < 8
     assert sup.deaths == []              # stopping is not dying
 

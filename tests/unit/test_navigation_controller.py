@@ -122,3 +122,20 @@ def test_settle_timer_zero_and_invalid():
     for bad in (-0.1, float("nan")):
         with pytest.raises(ValueError, match="settle_s"):
             SettleTimer(bad)
+
+
+def test_distance_counter_ignores_noise_of_a_standing_robot_and_sums_motion():
+    from dhc_navigation.controller import DistanceCounter
+    rng = np.random.default_rng(0)
+    odo = DistanceCounter(step_m=0.02)
+    for _ in range(5000):                                   # 100 s standing at 50 Hz, 1 mm noise
+        odo.update(rng.normal(0.0, 0.001, 2), moving=False)
+    assert odo.distance == 0.0
+    x = np.linspace(0.0, 1.0, 201)                           # 1 m straight while commanded
+    for xi in x:
+        odo.update([xi + rng.normal(0, 0.001), rng.normal(0, 0.001)], moving=True)
+    odo.update([1.0, 0.0], moving=False)                     # motion ends: the last piece counts
+    assert abs(odo.distance - 1.0) < 0.01
+    for _ in range(1000):
+        odo.update([1.0 + rng.normal(0, 0.001), rng.normal(0, 0.001)], moving=False)
+    assert abs(odo.distance - 1.0) < 0.01

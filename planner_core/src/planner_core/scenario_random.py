@@ -33,11 +33,20 @@ _BALL_HEIGHT, _CAMERA_HEIGHT = 0.20, 0.30
 _SHAPES = (("circle", 360.0), ("semicircle", 180.0), ("section", 90.0))
 
 
-def _poses(center, shape, heading):
-    """Workspace poses ``(K, 2)`` of a polar grid (the same grid as pose_spaces.polar_grid)."""
-    from .pose_spaces import polar_grid  # noqa: PLC0415
-    return polar_grid(np.asarray(center, float), _R_MIN, _R_MAX, _N_RADII, _STEP, shape,
-                      heading_deg=heading, section_deg=90.0).positions
+class _Offsets:
+    """Workspace poses relative to the ball, ``(K, 2)``, per (shape, heading), computed once
+    per layout (pose_spaces.polar_grid, the grid the planner uses)."""
+
+    def __init__(self):
+        self._table = {}
+
+    def __call__(self, center, shape, heading):
+        key = (shape, round(float(heading) % 360.0, 6))
+        if key not in self._table:
+            from .pose_spaces import polar_grid  # noqa: PLC0415
+            self._table[key] = polar_grid(np.zeros(2), _R_MIN, _R_MAX, _N_RADII, _STEP, shape,
+                                          heading_deg=heading, section_deg=90.0).positions
+        return self._table[key] + np.asarray(center, float)
 
 
 def _in_region(points, center, span, heading):
@@ -49,10 +58,11 @@ def _in_region(points, center, span, heading):
 
 
 def _headings(center):
-    """Candidate headings, facing the room centre first, then every 15 degrees around it."""
+    """Candidate headings: the multiples of 15 degrees, those facing the room centre first."""
     face = math.degrees(math.atan2(-center[1], -center[0])) if np.hypot(*center) > 1e-9 else 0.0
-    offsets = sorted(np.arange(0.0, 360.0, _STEP), key=lambda a: min(a, 360.0 - a))
-    return [(face + a) % 360.0 for a in offsets]
+    cands = np.arange(0.0, 360.0, _STEP)
+    off = np.abs((cands - face + 180.0) % 360.0 - 180.0)
+    return [float(h) for h in cands[np.argsort(off, kind="stable")]]
 
 
 def random_layout(n_robots, n_landmarks, room_w, room_h, seed, clearance=0.30, robot_radius=0.17,
@@ -103,8 +113,9 @@ def random_layout(n_robots, n_landmarks, room_w, room_h, seed, clearance=0.30, r
     ball_lo = np.array([-room_w / 2 + 0.05, -room_h / 2 + 0.05])
     start_y = room_h / 2 - robot_radius - 0.05
     starts = np.array([[-room_w / 2 + (k + 0.5) * spacing, start_y] for k in range(n_robots)])
+    poses_of = _Offsets()
     for _ in range(restarts):
-        balls = _place(rng, n_landmarks, starts, ball_lo, -ball_lo, lo, hi, clearance, robot_radius,
+        balls = _place(rng, poses_of, n_landmarks, starts, ball_lo, -ball_lo, lo, hi, clearance, robot_radius,
                        min_gap, attempts)
         if balls is not None:
             yaw = -math.pi / 2                                   # facing into the room
@@ -115,7 +126,7 @@ def random_layout(n_robots, n_landmarks, room_w, room_h, seed, clearance=0.30, r
                                           "tries); use a larger room or fewer balls")
 
 
-def _place(rng, n_landmarks, starts, ball_lo, ball_hi, lo, hi, clearance, robot_radius, min_gap, attempts):
+def _place(rng, poses_of, n_landmarks, starts, ball_lo, ball_hi, lo, hi, clearance, robot_radius, min_gap, attempts):
     """One greedy placement of every ball, or None if one does not fit."""
     balls, pose_sets = [], []
     for _ in range(n_landmarks):
@@ -130,7 +141,8 @@ def _place(rng, n_landmarks, starts, ball_lo, ball_hi, lo, hi, clearance, robot_
                 continue
             if any(_in_region(c[None], np.asarray(o["mean"][:2]), o["span"], o["heading"])[0] for o in balls):
                 continue
-            placed = _fit_workspace(c, balls, pose_sets, starts, lo, hi, clearance, robot_radius, min_gap)
+            placed = _fit_workspace(poses_of, c, balls, pose_sets, starts, lo, hi, clearance, robot_radius,
+                                    min_gap)
             if placed is not None:
                 break
         if placed is None:
@@ -142,11 +154,11 @@ def _place(rng, n_landmarks, starts, ball_lo, ball_hi, lo, hi, clearance, robot_
     return balls
 
 
-def _fit_workspace(c, balls, pose_sets, starts, lo, hi, clearance, robot_radius, min_gap):
+def _fit_workspace(poses_of, c, balls, pose_sets, starts, lo, hi, clearance, robot_radius, min_gap):
     means = np.array([o["mean"][:2] for o in balls]).reshape(-1, 2)
     for shape, span in _SHAPES:
         for heading in (_headings(c) if shape != "circle" else [0.0]):
-            poses = _poses(c, shape, heading)
+            poses = poses_of(c, shape, heading)
             if np.any(poses < lo - 1e-9) or np.any(poses > hi + 1e-9):
                 continue
             if len(means) and np.min(np.linalg.norm(poses[:, None] - means[None], axis=-1)) < clearance:
@@ -163,15 +175,27 @@ def _fit_workspace(c, balls, pose_sets, starts, lo, hi, clearance, robot_radius,
     return None
 
 
-def cluster_sizes_for(means, target, max_size_range=range(2, 10)):
-    """``(max_size, split)`` of the clustering that gives exactly ``target`` clusters, or None."""
+def clusterings(means, max_size_range=range(2, 10)):
+    """Every bisection setting and the number of clusters it gives.
+
+    Returns
+    -------
+    list of ((max_size, split, axis), n_clusters)
+    """
     from .clustering import bisect_clusters  # noqa: PLC0415
     pts = np.asarray(means, float)[:, :2]
+    out = []
     for max_size in max_size_range:
         for split in ("halves", "min_clusters"):
-            if len(bisect_clusters(pts, max_size=max_size, split=split)) == target:
-                return max_size, split
-    return None
+            for axis in ("principal", "extent"):
+                out.append(((max_size, split, axis), len(bisect_clusters(pts, max_size=max_size, split=split,
+                                                                         axis=axis))))
+    return out
+
+
+def cluster_sizes_for(means, target):
+    """``(max_size, split, axis)`` of the first bisection giving exactly ``target`` clusters, or None."""
+    return next((cfg for cfg, n in clusterings(means) if n == target), None)
 
 
 def scenario_document(layout, name, room_w, room_h, clusters=None, max_cluster_size=None,
@@ -182,13 +206,14 @@ def scenario_document(layout, name, room_w, room_h, clusters=None, max_cluster_s
     ``max_cluster_size`` sets the bisection directly (default 5, as ``vii-lab``).
     """
     means = [b["mean"] for b in layout["balls"]]
-    split = "halves"
+    split, axis = "halves", "principal"
     if clusters is not None:
         found = cluster_sizes_for(means, clusters)
         if found is None:
-            raise PlannerConfigError("clusters", f"no clustering of these {len(means)} balls gives "
-                                                 f"{clusters} clusters")
-        max_cluster_size, split = found
+            counts = sorted({n for _, n in clusterings(means)})
+            raise PlannerConfigError("clusters", f"no bisection of these {len(means)} balls gives {clusters} "
+                                                 f"clusters (possible: {counts})")
+        max_cluster_size, split, axis = found
     elif max_cluster_size is None:
         max_cluster_size = 5
     templates = {}
@@ -219,7 +244,7 @@ def scenario_document(layout, name, room_w, room_h, clusters=None, max_cluster_s
         "covariance": {"n_l": 10, "n_a": 3, "n_t": "twice_viewing_angles", "kappa_l": 10, "kappa_a": 7,
                        "lambda_max": "auto", "seed": 0},
         "dp": {"rho": 0.01, "gamma": 0.9, "tolerance": 1.0e-9},
-        "clustering": {"max_size": int(max_cluster_size), "split": split},
+        "clustering": {"max_size": int(max_cluster_size), "split": split, "axis": axis},
         "team": {"comm_range": 10.0, "step_length": 0.05,
                  "robots": [{"id": f"r{k + 1}", "start": [round(s[0], 4), round(s[1], 4)],
                              "pixel_cov": "P_r1" if k % 2 == 0 else "P_r2"}

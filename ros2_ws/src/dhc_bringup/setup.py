@@ -23,7 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "dhc_launch = dhc_bringup.launcher:main",
-            "dhc-mission = dhc_bringup.mission:main",
+            "dhc-mission = dhc_bringup.mission:console_main",
         ],
     },
 )

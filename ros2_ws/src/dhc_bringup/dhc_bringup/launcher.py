@@ -155,6 +155,8 @@ class Supervisor:
             running = [n for n in self.nodes if n.process.poll() is None]
             if not running:
                 break
+            if sig == signal.SIGKILL:
+                self._dump_stacks(running)
             for n in running:
                 try:
                     os.killpg(n.process.pid, sig)
@@ -168,6 +170,18 @@ class Supervisor:
             n.exit_code = n.process.poll()
             codes[n.label] = n.exit_code
         return codes
+
+
+    def _dump_stacks(self, nodes):
+        """Ask nodes that did not stop to write their threads' stacks to their logs (SIGUSR1)."""
+        for n in nodes:
+            logger.error("node %s did not stop after SIGINT and SIGTERM; its stacks go to %s",
+                         n.label, n.log_path)
+            try:
+                os.kill(n.process.pid, signal.SIGUSR1)
+            except ProcessLookupError:
+                pass
+        time.sleep(0.5)
 
 
 def _tail(path, lines=15):

@@ -13,7 +13,8 @@ Phases, all inside ``--time-limit`` (the whole run, set-up and teardown included
 5. ``report``: compare the final estimates with the ground truth (``RUN_DIR/world_truth.json``,
    written by the fake world or supplied for real runs), write ``RUN_DIR/summary.json``
    (see :mod:`dhc_bringup.mission_report`), print the table, draw the figures;
-6. ``ros_shutdown``: destroy the monitor node and shut rclpy down.
+6. ``ros_shutdown``: stop the monitor; the process then ends with ``os._exit`` without
+   destroying its DDS participant (see ``dhc_ros_util.run_node``).
 
 ``summary.json`` is always written, with ``completed: false`` and the ``reason`` when the
 mission did not complete. A watchdog (:mod:`dhc_bringup.watchdog`) ends the process at the
@@ -58,9 +59,10 @@ class MissionRun:
     team_path, run_dir : path-like
     time_limit_s : float
         Bound of the whole run, s.
-    kill : tuple (robot, seconds), optional
-        Kill every process of ``robot`` this many seconds after the first auction round
-        (failure experiments and tests).
+    kill : tuple (robot, seconds or "busy"), optional
+        Kill every process of ``robot`` this many seconds after the first auction round,
+        or (``"busy"``) as soon as it is busy on a cluster while more clusters are left
+        than robots are alive (failure experiments and tests).
     env : dict, optional
         Environment of the node processes.
     """
@@ -76,6 +78,7 @@ class MissionRun:
         self.team = self.bundle = self.sup = self.monitor = None
         self.node = self.executor = None
         self.killed = set()
+        self.kills = []
         self.cpu = {}
         self.codes = {}
         self.phases = {}
@@ -186,11 +189,16 @@ class MissionRun:
             self.sup.poll()
             now = time.monotonic()
             first = self.monitor.first_task_time
-            if self.kill and self.kill[0] not in self.killed and first is not None and now - first >= self.kill[1]:
+            live = {r for r in names if self.sup.alive(f"/{r}")}
+            if self.kill and self.kill[0] not in self.killed and self._kill_due(first, now, live):
                 logger.warning("killing every process of robot %s (failure experiment)", self.kill[0])
+                with self.monitor.lock:
+                    state = self.monitor.auction.get(self.kill[0])
+                self.kills.append({"robot": self.kill[0], "after_first_round_s": round(now - (first or now), 2),
+                                   "mode": state.mode if state else "", "cluster": int(state.current) if state else -1})
                 self.sup.kill_namespace(f"/{self.kill[0]}")
                 self.killed.add(self.kill[0])
-            live = {r for r in names if self.sup.alive(f"/{r}")}
+                live.discard(self.kill[0])
             if self.stop_requested:
                 return False, "interrupted (SIGINT/SIGTERM)"
             if not live:
@@ -202,6 +210,15 @@ class MissionRun:
                 return False, (f"time limit: {self.time_limit_s:.0f} s (mission phase ended "
                                f"{teardown_reserve(self.time_limit_s):.0f} s before it for the teardown); "
                                f"sensed clusters {sensed}, done robots {sorted(self.monitor.done_robots())}")
+
+    def _kill_due(self, first, now, live):
+        robot, when = self.kill
+        if when == "busy":
+            with self.monitor.lock:
+                state = self.monitor.auction.get(robot)
+                left = len(self.monitor.cluster_ids - self.monitor.sensed)
+            return state is not None and state.mode == "busy" and left > len(live)
+        return first is not None and now - first >= when
 
     def _teardown(self):
         self.mission_end = time.monotonic()
@@ -216,14 +233,10 @@ class MissionRun:
         self.codes = self.sup.stop(grace_s=min(15.0, max(budget - 5.0, 1.0)))
 
     def _shutdown_ros(self):
-        import rclpy
-        try:
-            if self.executor is not None:
-                self.executor.shutdown(timeout_sec=2.0)
-            if self.node is not None:
-                self.node.destroy_node()
-        finally:
-            rclpy.try_shutdown()
+        """Stop spinning the monitor. Its DDS entities are not destroyed: the process ends
+        with ``os._exit`` (:func:`console_main`), see dhc_ros_util.run_node, step 4."""
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=2.0)
 
     # report -------------------------------------------------------------------------------
     def write_summary(self, completed=False, reason=""):
@@ -265,6 +278,7 @@ class MissionRun:
             r: round(100.0 * sum(v for k, v in self.cpu.items() if k.startswith(f"/{r}/")) / wall, 1)
             for r in self.team.robot_names}
         summary["killed_robots"] = sorted(self.killed)
+        summary["kills"] = list(self.kills)
         summary["exit_codes"] = dict(self.codes)
         summary["ground_truth"] = truth is not None
         return summary
@@ -295,11 +309,22 @@ def run_mission(team_path, run_dir, time_limit_s=290.0, kill=None, env=None):
 
 
 def parse_kill(text):
-    """``(robot, seconds)`` of ``ROBOT@SECONDS``; raises ValueError otherwise."""
-    robot, sep, secs = str(text).partition("@")
-    value = float(secs) if sep else float("nan")
+    """``(robot, seconds)`` of ``ROBOT@SECONDS``, ``(robot, "busy")`` of ``ROBOT@busy``.
+
+    Raises
+    ------
+    ValueError
+        For anything else.
+    """
+    robot, sep, when = str(text).partition("@")
+    if robot and sep and when == "busy":
+        return robot, "busy"
+    try:
+        value = float(when) if sep else float("nan")
+    except ValueError:
+        value = float("nan")
     if not robot or not (value >= 0.0):
-        raise ValueError(f"--kill wants ROBOT@SECONDS (e.g. r2@12), got {text!r}")
+        raise ValueError(f"--kill wants ROBOT@SECONDS or ROBOT@busy (e.g. r2@12), got {text!r}")
     return robot, value
 
 
@@ -311,8 +336,9 @@ def main(argv=None):
     p.add_argument("--run-dir", required=True, help="run directory (created)")
     p.add_argument("--time-limit", type=float, default=290.0,
                    help="bound of the whole run, set-up and teardown included [s] (default 290)")
-    p.add_argument("--kill", metavar="ROBOT@SECONDS",
-                   help="kill a robot's processes this long after the mission starts")
+    p.add_argument("--kill", metavar="ROBOT@SECONDS|ROBOT@busy",
+                   help="kill a robot's processes this long after the mission starts, or as soon as "
+                        "it is busy on a cluster while more clusters are left than robots")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[dhc-mission] %(levelname)s %(message)s")
     if not args.time_limit > 0:
@@ -325,5 +351,17 @@ def main(argv=None):
     return code
 
 
+def console_main():
+    """Console-script entry: ``main()``, then ``os._exit`` without destroying the monitor's
+    DDS participant (a Fast DDS participant deletion can block for minutes while the whole
+    team leaves; see dhc_ros_util.run_node, step 4)."""
+    from dhc_ros_util import exit_without_dds_teardown
+    try:
+        code = main()
+    except SystemExit as exc:           # argparse errors
+        code = exc.code if isinstance(exc.code, int) else 2
+    exit_without_dds_teardown(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

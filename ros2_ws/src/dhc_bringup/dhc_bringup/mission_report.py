@@ -13,7 +13,8 @@ mission did not complete) holds::
     mission_time_s       first auction round heard -> end of the mission phase, s
     clusters             per cluster: id, landmarks, sensed (bool), sensed_by (robots
                          that declared it completed)
-    observations_per_robot, node_deaths, killed_robots, exit_codes,
+    observations_per_robot, node_deaths, killed_robots, kills (robot, mode and cluster
+    when it was killed), exit_codes,
     cpu_seconds_per_node, cpu_percent_per_robot, wall_time_s, clock ("wall")
 """
 import numpy as np

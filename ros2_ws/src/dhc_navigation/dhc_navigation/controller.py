@@ -200,3 +200,43 @@ class WaypointController:
         w = self._heading(err, dt)
         v = self._speed(dist, dt) * max(0.0, math.cos(err)) ** 2
         return float(min(v, self.params.max_speed)), float(w), False
+
+
+class DistanceCounter:
+    """Distance driven, counted only while motion is commanded (no pose noise when standing).
+
+    Feed every position with :meth:`update`; ``moving`` says whether the robot is being
+    commanded to move (or was, within the coast time). While moving, the path is summed in
+    straight pieces of at least ``step_m`` (so the noise of a 50 Hz motion-capture stream
+    does not add up); when the motion ends, the last piece is added once. A standing robot
+    adds nothing, however long it stands.
+
+    Parameters
+    ----------
+    step_m : float
+        Shortest piece summed while moving, m (> 0).
+    """
+
+    def __init__(self, step_m=0.02):
+        if not step_m > 0:
+            raise ValueError(f"step_m must be > 0, got {step_m!r}")
+        self.step_m = float(step_m)
+        self.distance = 0.0
+        self._anchor = None
+        self._was_moving = False
+
+    def update(self, xy, moving):
+        """Add the motion up to position ``xy`` (m, shape ``(2,)``); returns the total, m."""
+        xy = np.asarray(xy, dtype=float)[:2]
+        if self._anchor is None:
+            self._anchor = xy
+        step = float(np.linalg.norm(xy - self._anchor))
+        if moving and step >= self.step_m:
+            self.distance += step
+            self._anchor = xy
+        elif not moving:
+            if self._was_moving:
+                self.distance += step
+            self._anchor = xy
+        self._was_moving = bool(moving)
+        return self.distance

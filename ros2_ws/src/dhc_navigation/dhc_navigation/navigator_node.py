@@ -40,7 +40,8 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import LandmarkEstimateArray, NavigationTask, TaskStatus
-from dhc_navigation.controller import ControllerParams, SettleTimer, WaypointController, wrap_angle
+from dhc_navigation.controller import (ControllerParams, DistanceCounter, SettleTimer, WaypointController,
+                                      wrap_angle)
 from dhc_navigation.path_planner import plan_path
 from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
 
@@ -112,10 +113,8 @@ class Navigator(Node):
         self.counts = {}
         self.mates = {}
         self.task = None
-        self.distance = 0.0
-        self.anchor_xy = None                   # start of the distance piece being measured
+        self.odometer = DistanceCounter(self.p["distance_step_m"])
         self.moving_until = -math.inf           # monotonic time the commanded motion ends
-        self.was_moving = False
         self.estimates_heard = False
         self._reset_progress()
         cb = ReentrantCallbackGroup()
@@ -142,22 +141,7 @@ class Navigator(Node):
         q = msg.pose.orientation
         yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
         self.pose = (msg.pose.position.x, msg.pose.position.y, yaw)
-        self._count_distance(np.array(self.pose[:2]))
-
-    def _count_distance(self, xy):
-        """Add the driven path: only while motion is commanded, in pieces >= distance_step_m."""
-        moving = time.monotonic() <= self.moving_until
-        if self.anchor_xy is None:
-            self.anchor_xy = xy
-        step = float(np.linalg.norm(xy - self.anchor_xy))
-        if moving and step >= self.p["distance_step_m"]:
-            self.distance += step
-            self.anchor_xy = xy
-        elif not moving:
-            if self.was_moving:               # the last piece of a motion that just ended
-                self.distance += step
-            self.anchor_xy = xy
-        self.was_moving = moving
+        self.odometer.update(self.pose[:2], time.monotonic() <= self.moving_until)
 
     def _on_joints(self, msg):
         names = list(msg.name)
@@ -458,7 +442,7 @@ class Navigator(Node):
         m.finished = bool(self.finished)
         if self.pose is not None:
             m.position.x, m.position.y = float(self.pose[0]), float(self.pose[1])
-        m.distance_m = float(self.distance)
+        m.distance_m = float(self.odometer.distance)
         m.ready = bool(self.ready())
         self.status_pub.publish(m)
 

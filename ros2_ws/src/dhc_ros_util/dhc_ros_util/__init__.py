@@ -1,6 +1,10 @@
 """Shared helpers of the dhc ROS 2 nodes."""
+import faulthandler
+import os
 import signal
+import sys
 import threading
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -18,6 +22,10 @@ RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=Rel
 #: lost, so the stereo pair uses RELIABLE with depth 5.
 IMAGES = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+
+
+#: Longest the executor shutdown plus the node's on_process_exit may take, s.
+TEARDOWN_BOUND_S = 8.0
 
 
 def declare_parameters(node, specs):
@@ -79,14 +87,27 @@ def run_node(factory, args=None, threads=2):
        the spin loop sees the request within 0.1 s;
     2. the executor is shut down, which waits for every callback still running in its
        worker threads (so no callback can touch a port, publisher or timer after this);
-    3. the node's ``on_process_exit()`` runs (e.g. stop the wheels, close the port), with
-       nothing else touching the hardware;
-    4. the node is destroyed and rclpy shut down.
+    3. the node's ``on_process_exit()`` runs (e.g. stop the wheels, close the port or the
+       bag), with nothing else touching the hardware;
+    4. the process ends with ``os._exit`` (0, or 1 after an error) *without* destroying
+       its DDS entities: with Fast DDS 2.14 (Jazzy), deleting the participant
+       (``rcl_node_fini`` -> ``rmw_fastrtps_shared_cpp::destroy_participant`` ->
+       ``DomainParticipant::set_listener``) busy-waits for a discovery callback that is
+       itself blocked on a participant mutex, while holding the GIL, when many peers
+       leave at the same moment, as a whole team does at the end of a mission (seen in
+       gdb; it held dhc-mission and the nodes for minutes). Peers drop the vanished
+       participant when its lease expires (Fast DDS default: 20 s).
 
-    A second signal during the clean-up is ignored so the clean-up always finishes.
-    Returns 0 after a requested shutdown.
+    Steps 2-3 are bounded: if they have not finished ``TEARDOWN_BOUND_S`` after the
+    stop began, ``faulthandler`` writes every thread's stack to stderr (the node's log) and
+    ends the process with status 1. SIGUSR1 dumps the stacks at any time (the launcher
+    sends it to a node that does not stop, before it kills it). A second signal during
+    the clean-up is ignored. Never returns.
     """
+    import traceback
+
     from rclpy.signals import SignalHandlerOptions
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
 
@@ -96,6 +117,7 @@ def run_node(factory, args=None, threads=2):
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
     node = executor = None
+    status = 0
     try:
         node = factory()
         executor = SingleThreadedExecutor() if threads <= 1 else DrainingMultiThreadedExecutor(num_threads=threads)
@@ -108,18 +130,29 @@ def run_node(factory, args=None, threads=2):
         # Raised while the context is shut down from outside (try_shutdown elsewhere): a
         # clean shutdown; anything raised while the context is still valid is a real error.
         if rclpy.ok():
-            raise
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        try:
-            if executor is not None:
-                executor.shutdown(timeout_sec=5.0)
-            shutdown = getattr(node, "on_process_exit", None)
-            if shutdown is not None:
-                shutdown()
-            if node is not None:
-                node.destroy_node()
-        finally:
-            rclpy.try_shutdown()
-    return 0
+            traceback.print_exc()
+            status = 1
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    faulthandler.dump_traceback_later(TEARDOWN_BOUND_S, exit=True)
+    try:
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
+        shutdown = getattr(node, "on_process_exit", None)
+        if shutdown is not None:
+            shutdown()
+    except Exception:
+        traceback.print_exc()
+        status = 1
+    faulthandler.cancel_dump_traceback_later()
+    exit_without_dds_teardown(status)
+
+
+def exit_without_dds_teardown(status):
+    """Flush the logs and end the process now (``os._exit``): no DDS entity is destroyed
+    (see :func:`run_node`, step 4), and no interpreter finalizer runs."""
+    import logging
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(status))
