@@ -2,7 +2,6 @@
 with rosbags AND the mcap reader (metadata, ros2 profile, definitions, QoS, hashes, values)."""
 import os
 import signal
-import time
 
 import numpy as np
 import pytest
@@ -95,6 +94,26 @@ def _publish_all(ros, pubs):
         spin_until(ros, lambda: False, 0.03)
 
 
+def _recorded(bag):
+    """Per-topic message counts of what the recorder has flushed to its (open) bag so far."""
+    from dhc_replay.bag_reader import BagReader
+    counts = {}
+    try:
+        reader = BagReader(bag)
+        for m in reader.messages():
+            counts[m.topic] = counts.get(m.topic, 0) + 1
+    except Exception:          # nothing flushed yet / half-written chunk: not there yet
+        return {}
+    return counts
+
+
+def _wait_recorded(ros, bag, expected, proc, timeout=60):
+    """Spin until the bag on disk holds at least ``expected`` ({topic: count}) messages."""
+    ok = spin_until(ros, lambda: all(_recorded(bag).get(t, 0) >= n for t, n in expected.items()), timeout,
+                    step_s=0.2)
+    assert ok, (_recorded(bag), proc.log())
+
+
 def _wait_subscribed(ros, pubs, topics, proc, timeout=30):
     ok = spin_until(ros, lambda: all(pubs[t].get_subscription_count() > 0 for t in topics), timeout)
     assert ok, proc.log()
@@ -104,12 +123,14 @@ def test_records_custom_and_standard_messages(ros, publishers, tmp_path, start_n
     from dhc_recorder.typedefs import TypeLibrary
     bag = tmp_path / "run" / "bag"
     proc = start_node("dhc_recorder", "bag_recorder", "/",
-                       {"output_dir": str(bag), "exclude": "['^/rosout$', 'parameter_events']"}, tmp_path)
+                       {"output_dir": str(bag), "exclude": "['^/rosout$', 'parameter_events']",
+                        "flush_period_s": 0.2}, tmp_path)
     _wait_subscribed(ros, publishers, list(publishers), proc)
-    spin_until(ros, lambda: False, 0.5)         # the latched task arrives
+    _wait_recorded(ros, bag, {"/r1/auction/task": 1}, proc)        # the latched task arrived
     hashes = {t: str(ros.get_publishers_info_by_topic(t)[0].topic_type_hash) for t in publishers}
     _publish_all(ros, publishers)
-    spin_until(ros, lambda: False, 1.0)
+    _wait_recorded(ros, bag, {t: N for t in ("/r1/landmarks/observations", "/r1/landmarks/estimates",
+                                             "/r1/stereo/left/image_raw", "/r1/mocap/pose")}, proc)
     assert proc.stop() == 0, proc.log()
     assert "bag closed" in proc.log()
 
@@ -192,11 +213,11 @@ def test_records_custom_and_standard_messages(ros, publishers, tmp_path, start_n
 def test_topic_selection_and_sigterm(ros, publishers, tmp_path, start_node):
     bag = tmp_path / "bag"
     proc = start_node("dhc_recorder", "bag_recorder", "/",
-                       {"output_dir": str(bag), "topics": "['/r1/landmarks/observations', '/r1/auction/task']"},
-                       tmp_path)
+                       {"output_dir": str(bag), "topics": "['/r1/landmarks/observations', '/r1/auction/task']",
+                        "flush_period_s": 0.2}, tmp_path)
     _wait_subscribed(ros, publishers, ["/r1/landmarks/observations", "/r1/auction/task"], proc)
     _publish_all(ros, publishers)
-    spin_until(ros, lambda: False, 0.5)
+    _wait_recorded(ros, bag, {"/r1/landmarks/observations": N, "/r1/auction/task": 1}, proc)
     os.killpg(proc.proc.pid, signal.SIGTERM)
     assert proc.proc.wait(15) == 0, proc.log()
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -213,7 +234,7 @@ def test_killed_recorder_leaves_a_readable_bag(ros, publishers, tmp_path, start_
                         "flush_period_s": 0.2}, tmp_path)
     _wait_subscribed(ros, publishers, ["/r1/landmarks/observations"], proc)
     _publish_all(ros, publishers)
-    spin_until(ros, lambda: False, 1.0)          # > flush period: everything is on disk
+    _wait_recorded(ros, bag, {"/r1/landmarks/observations": N}, proc)   # everything is on disk
     os.killpg(proc.proc.pid, signal.SIGKILL)
     proc.proc.wait(10)
     assert not (bag / "metadata.yaml").exists()
@@ -221,7 +242,6 @@ def test_killed_recorder_leaves_a_readable_bag(ros, publishers, tmp_path, start_
     msgs = list(reader.messages())
     assert [reader.decode(m).landmark_id for m in msgs] == list(range(N))
     assert {d.kind for d in reader.damage} == {"metadata", "no_footer"}
-    time.sleep(0.1)
 
 
 def test_bad_parameters_are_rejected(ros, tmp_path, start_node):
@@ -249,7 +269,7 @@ def test_expected_topics_catch_the_first_message(ros, tmp_path, start_node):
     assert expected == ["/r1/landmarks/observations dhc_interfaces/msg/StereoObservation",
                         "/r1/auction/task dhc_interfaces/msg/NavigationTask latched"]
     proc = start_node("dhc_recorder", "bag_recorder", "/",
-                       {"output_dir": str(bag), "discovery_period_s": 1000.0,
+                       {"output_dir": str(bag), "discovery_period_s": 1000.0, "flush_period_s": 0.2,
                         "expected_topics": str(expected + ["/r1/nothing std_msgs/msg/String"])}, tmp_path)
     assert spin_until(ros, lambda: "(expected)" in proc.log() and "/r1/nothing" in proc.log(), 30), proc.log()
     obs_pub = ros.create_publisher(StereoObservation, "/r1/landmarks/observations", _qos())
@@ -260,7 +280,7 @@ def test_expected_topics_catch_the_first_message(ros, tmp_path, start_node):
     task = NavigationTask()
     task.sequence = 3
     task_pub.publish(task)
-    spin_until(ros, lambda: False, 3.0)              # delivery on a loaded machine
+    _wait_recorded(ros, bag, {"/r1/landmarks/observations": 1, "/r1/auction/task": 1}, proc)
     assert proc.stop() == 0, proc.log()
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}

@@ -1,6 +1,21 @@
 """lifecycle_manager over real DDS: brings servo_driver up (retrying while its port is missing),
 reports a node that does not exist, and shuts down / starts up on request."""
+import time
+
 from rosutil import spin_until
+
+
+def spin_until_quiet(ros, received, quiet_s, timeout_s):
+    """Spin until ``received`` (a list that callbacks append to) has not grown for ``quiet_s``."""
+    deadline = time.monotonic() + timeout_s
+    last_len, last_change = len(received), time.monotonic()
+    while time.monotonic() < deadline:
+        spin_until(ros, lambda: False, 0.05)
+        if len(received) != last_len:
+            last_len, last_change = len(received), time.monotonic()
+        elif time.monotonic() - last_change >= quiet_s:
+            return True
+    return False
 
 
 def _call(ros, client, request, timeout=10.0):
@@ -48,15 +63,14 @@ def test_manager_brings_the_servo_driver_up_and_down(ros, start_node, tmp_path):
         assert res.success and "ghost, servo_driver" in res.message                # reverse order
         assert spin_until(ros, lambda: _call(ros, get_state, GetState.Request()).current_state.label
                           == "inactive", 10)
-        spin_until(ros, lambda: False, 0.5)
+        assert spin_until_quiet(ros, js, quiet_s=1.0, timeout_s=20)   # in-flight messages drained
         n = len(js)
         spin_until(ros, lambda: False, 1.0)
         assert len(js) == n                                    # an inactive driver publishes nothing
         before = sim.angle()
         pan.publish(Float64(data=before + 0.8))
-        spin_until(ros, lambda: False, 1.0)
+        assert spin_until(ros, lambda: "while the driver is not active; dropped" in driver.log(), 20)
         assert abs(sim.angle() - before) < 1e-3                 # ... and does not move
-        assert "while the driver is not active; dropped" in driver.log()
 
         _call(ros, ros.create_client(Trigger, "/r1/lifecycle_manager/startup"), Trigger.Request())
         assert spin_until(ros, lambda: len(js) > n + 3, 10), manager.log()

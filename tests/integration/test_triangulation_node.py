@@ -65,15 +65,21 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
         for _ in range(10):
             publish_state()
             spin_until(node, lambda: False, 0.05)
+        def stream_until(predicate, timeout_s):
+            """Keep the rig state streaming (as mocap and the servo do) until ``predicate()``."""
+            def tick():
+                publish_state()
+                return predicate()
+            return spin_until(node, tick, timeout_s, step_s=0.05)
+
         publish_pair(left, left)                      # identical images: zero disparity
         publish_pair(left[:10], right[:10])           # wrong size for the calibration
-        spin_until(node, lambda: False, 1.0)
-        log = node_proc.log()
-        assert "rejected (disparity)" in log and "rejected (bad_image)" in log, log
+        assert stream_until(lambda: "rejected (disparity)" in node_proc.log()
+                            and "rejected (bad_image)" in node_proc.log(), 20), node_proc.log()
         assert obs == [] and node_proc.alive()
         publish_state()
         publish_pair(left, right)
-        assert spin_until(node, lambda: len(obs) == 1, 10), node_proc.log()
+        assert stream_until(lambda: len(obs) == 1, 20), node_proc.log()
         o = obs[0]
         assert o.color == "red" and o.robot_id == "r1"
         assert math.dist((o.point.x, o.point.y, o.point.z), red) < 0.01

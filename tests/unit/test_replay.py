@@ -134,7 +134,7 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
                 js = JointState()
                 _stamp(js, t_cap + dt * 1_000_000)
                 off = 0.05 if k == swing and dt <= -200 else 0.0
-                js.name, js.position = ["pan"], [pan + off + float(rng.normal(0, 0.001))]
+                js.name, js.position = ["pan_joint"], [pan + off + float(rng.normal(0, 0.001))]
                 node._on_joints(js)
                 if late_pose and dt == 0:
                     late = [(f"/{ROBOT}/mocap/pose", ps), (f"/{ROBOT}/joint_states", js)]
