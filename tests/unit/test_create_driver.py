@@ -4,9 +4,12 @@ import time
 
 import pytest
 
-from dhc_hardware.create.driver import CreateDriver
+from dhc_hardware.create import protocol
+from dhc_hardware.create.driver import DEFAULT_STREAM_IDS, CreateDriver, stop_sequence
 from dhc_hardware.create.odometry import wrap_angle
-from dhc_hardware.create.packets import CREATE1, OIMode
+from dhc_hardware.create.packets import CREATE1, CREATE2, OIMode
+from dhc_hardware.create.protocol import CommandDecoder
+from dhc_hardware.create.sim_model import CreateModel
 from dhc_hardware.create.simulator import CreateSimulator
 from dhc_hardware.create.transport import serial_transport_factory
 from dhc_hardware.errors import DeviceStateError, HardwareConfigError, TransportError
@@ -31,8 +34,8 @@ def drive_for(drv, v, w, seconds):
 def make(model="create2", seed=1, **kw):
     sim = CreateSimulator(model, seed=seed).start()
     baud = 115200 if model == "create2" else 57600
-    drv = CreateDriver(serial_transport_factory(sim.link_path, baud, 0.02), model,
-                       reconnect_period_s=0.2, **kw).start()
+    kw.setdefault("reconnect_period_s", 0.2)
+    drv = CreateDriver(serial_transport_factory(sim.link_path, baud, 0.02), model, **kw).start()
     assert drv.wait_connected(3.0), drv.status()
     return sim, drv
 
@@ -55,8 +58,13 @@ def test_connects_in_safe_mode_never_full(rig):
     sim, drv = rig
     st = drv.status()
     assert st.connected and st.state == "ok" and st.oi_mode == OIMode.SAFE
-    ops = [c.opcode for c in sim.command_log()]
-    assert ops[:3] == [128, 131, 148] and 132 not in ops
+    log = sim.command_log()
+    ops = [c.opcode for c in log]
+    # Start, Safe, Drive Direct (0, 0), Drive (0 mm/s, nonce radius), Stream; never Full
+    assert ops[:5] == [128, 131, 145, 137, 148] and 132 not in ops
+    assert log[2].data == bytes(4) and log[3].data[:2] == bytes(2)
+    assert st.stop_confirmed and st.stop_sequences == 1 and 0 < st.last_stop_confirm_s < 1.0
+    assert sim.stats().unknown_bytes_received == 256  # the flush: zeros are no opcode
     assert sim.stream_ids() == drv.config.stream_packet_ids
     assert st.battery.capacity_ah == pytest.approx(2.696) and 0.9 < st.battery.percentage < 0.95
     assert st.bumps == (False, False) and st.cliffs == (False,) * 4
@@ -370,3 +378,173 @@ def test_two_robots_in_one_process():
         for d, s in ((drv_a, sim_a), (drv_b, sim_b)):
             d.close()
             s.stop()
+
+
+# ---------------------------------------------------------------- half-sent commands
+def _example_commands(model):
+    """One full example of every multi-byte OI command the decoder knows, data bytes
+    chosen to drive fast (500 = 01 F4, -500 = FE 0C) and counts at their maximum.
+
+    Excluded: Baud (129, a zero data byte selects 300 baud: no byte value can complete
+    it safely; the driver never sends it)."""
+    fixed, variable = protocol._FIXED[model], protocol._VARIABLE[model]
+    out = {}
+    for op, n in fixed.items():
+        if n and op != protocol.Opcode.BAUD:
+            out[op] = bytes((op,)) + (b"\x01\xf4\xfe\x0c" * 8)[:n]
+    ids = DEFAULT_STREAM_IDS[model]
+    out[148] = protocol.stream(ids, model)                       # the driver's own stream
+    out[-148] = bytes((148, 255)) + bytes((7,)) * 255           # longest possible request
+    out[149] = bytes((149, 255)) + bytes((7,)) * 255
+    out[140] = bytes((140, 0, 16)) + bytes((60, 32)) * 16       # song of 16 notes
+    if 152 in variable:
+        out[152] = bytes((152, 100)) + (bytes((137, 1, 244, 128, 1)) * 20)
+    return out
+
+
+def _driving_model(model):
+    m = CreateModel(model, speed_model="exact")
+    dec = CommandDecoder(model)
+    for cmd in dec.feed(protocol.start() + protocol.safe()
+                        + protocol.drive_direct(right_mm_s=-500, left_mm_s=200)):
+        m.handle(cmd)
+    assert (m.left_mm_s, m.right_mm_s) == (200, -500)
+    return m, dec
+
+
+def _feed(m, dec, data):
+    for cmd in dec.feed(data):
+        m.handle(cmd)
+
+
+@pytest.mark.parametrize("model", [CREATE2, CREATE1])
+def test_stop_sequence_stops_the_robot_after_every_cut_of_every_command(model):
+    """A command cut after any number of its bytes stays pending in the OI and swallows
+    what comes next; the driver's stop sequence must leave the robot stopped in Safe,
+    at a command boundary, streaming the driver's packets, the nonce reported."""
+    ids = DEFAULT_STREAM_IDS[model]
+    stream_cmd = protocol.stream(ids, model)
+    nonce = 1234
+    sequence = b"".join(stop_sequence(stream_cmd, nonce))
+    cases = 0
+    for op, full in _example_commands(model).items():
+        for keep in range(1, len(full)):
+            m, dec = _driving_model(model)
+            _feed(m, dec, full[:keep])
+            assert dec.pending == full[:keep], (op, keep)
+            _feed(m, dec, sequence)
+            assert dec.pending == b"", (op, keep)
+            assert m.mode == OIMode.SAFE, (op, keep)
+            assert (m.req_left, m.req_right, m.left_mm_s, m.right_mm_s) == (0, 0, 0, 0), (op, keep)
+            assert m.req_velocity == 0 and m.req_radius == nonce, (op, keep)
+            assert m.stream_ids == ids, (op, keep)
+            cases += 1
+    assert cases > 600  # 617 on the Create 2, more on the Create 1 (Script)
+
+
+def test_without_the_flush_a_cut_drive_direct_keeps_the_robot_driving():
+    """The fault the flush removes: the old sequence (Start, Safe, Stream) after a Drive
+    Direct cut after 4 of its 5 bytes leaves the robot driving in Safe mode."""
+    m, dec = _driving_model(CREATE2)
+    _feed(m, dec, protocol.drive_direct(right_mm_s=-500, left_mm_s=200)[:4])
+    _feed(m, dec, protocol.start() + protocol.safe() + protocol.stream(DEFAULT_STREAM_IDS[CREATE2]))
+    assert m.mode == OIMode.SAFE and m.left_mm_s != 0  # Start was swallowed as a data byte
+
+
+def _cut_and_reconnect(sim, drv, opcode, keep, trigger):
+    """Cut the link in the middle of the next ``opcode`` command, let ``trigger`` make the
+    driver send one, replug, and wait until the driver confirmed a stop."""
+    sim.cut_link(keep, opcode=opcode)
+    trigger()
+    assert wait_for(lambda: not sim.is_plugged, 2.0), (opcode, keep)
+    assert sim.pending_command()[:1] == bytes((opcode,)) and len(sim.pending_command()) == keep
+    time.sleep(0.1)  # the robot drives on while the cable is out
+    sim.replug()
+    assert wait_for(lambda: drv.status().state == "ok", 3.0), (opcode, keep, drv.status())
+
+
+@pytest.mark.parametrize("opcode", [145, 148])
+def test_reconnect_after_a_cut_command_ends_stopped(opcode):
+    """Over the pty with the real driver: the link dies after every possible number of
+    bytes of a Drive Direct (while driving at -500 / 200 mm/s) and of the Stream request
+    (in the connect sequence); after the reconnect the robot is stopped, the parser is at
+    a command boundary and commands work again."""
+    sim, drv = make(reconnect_period_s=0.05)
+    try:
+        length = 5 if opcode == 145 else len(protocol.stream(drv.config.stream_packet_ids))
+        for keep in range(1, length):
+            drive_for(drv, -0.15, -2.98, 0.1)   # wheels (L, R) = (200, -500) mm/s
+            assert sim.requested_wheel_speeds_mm_s() == (200, -500)
+            if opcode == 145:
+                _cut_and_reconnect(sim, drv, 145, keep, lambda: drv.set_velocity(-0.15, -2.98))
+            else:
+                _cut_and_reconnect(sim, drv, 148, keep, lambda: (sim.unplug(), sim.replug()))
+            assert sim.pending_command() == b""
+            assert sim.requested_wheel_speeds_mm_s() == (0, 0), keep
+            assert sim.wheel_speeds_mm_s() == (0.0, 0.0), keep
+            assert sim.mode == OIMode.SAFE and sim.stream_ids() == drv.config.stream_packet_ids
+            st = drv.status()
+            assert st.stop_confirmed and st.wheel_command_mm_s == (0, 0)
+        assert drv.set_velocity(0.1, 0.0).sent
+    finally:
+        drv.close()
+        sim.stop()
+
+
+def test_commands_are_refused_until_the_stop_is_confirmed(rig):
+    sim, drv = rig
+    sim.stall_stream(True)      # no frame can confirm the next stop sequence
+    with drv._lock:
+        drv._stop_confirmed = False
+    assert drv.set_velocity(0.1, 0.0).reason == "stop not confirmed"
+    assert drv.status().state == "confirming stop"
+    sim.stall_stream(False)     # the supervisor re-sends the stop and the stream confirms it
+    assert wait_for(lambda: drv.status().stop_confirmed, 2.0)
+    assert drv.set_velocity(0.1, 0.0).sent
+
+
+def test_mode_change_makes_the_wheel_state_unknown(rig):
+    """Someone puts the robot in Full: the driver stops trusting it, sends its stop
+    sequence (Safe again) and confirms the stop before it accepts commands."""
+    sim, drv = rig
+    before = drv.status().stop_sequences
+    drive_for(drv, 0.2, 0.0, 0.1)
+    with sim._lock:             # another program on the bus: Full mode, driving
+        sim._model.mode = OIMode.FULL
+    assert wait_for(lambda: drv.status().stop_sequences > before, 2.0)
+    assert wait_for(lambda: drv.status().state == "ok", 2.0)
+    assert sim.mode == OIMode.SAFE
+    assert drv.set_velocity(0.1, 0.0).sent
+
+
+def test_auto_resume_safe_returns_to_safe_once_the_cliff_is_gone():
+    sim, drv = make(auto_resume_safe=True, auto_resume_delay_s=0.2, reconnect_period_s=0.1)
+    try:
+        drive_for(drv, 0.2, 0.0, 0.2)
+        sim.set_cliff(True, "front_right")
+        assert wait_for(lambda: drv.status().state == "passive", 1.0)
+        time.sleep(0.5)  # hazard still present: no attempt
+        st = drv.status()
+        assert st.auto_resumes == 0 and st.state == "passive" and st.passive_for_s >= 0.5
+        sim.set_cliff(False)
+        assert wait_for(lambda: drv.status().state == "ok", 2.0), drv.status()
+        st = drv.status()
+        assert st.auto_resumes == 1 and st.stop_confirmed and st.passive_for_s is None
+        assert sim.mode == OIMode.SAFE and sim.wheel_speeds_mm_s() == (0.0, 0.0)
+        drive_for(drv, 0.2, 0.0, 0.2)
+        assert sim.wheel_speeds_mm_s()[0] > 0
+    finally:
+        drv.close()
+        sim.stop()
+
+
+def test_passive_stays_latched_without_auto_resume(rig):
+    sim, drv = rig
+    assert drv.config.auto_resume_safe is False  # the default
+    sim.set_wheel_drop(True, "left")
+    assert wait_for(lambda: drv.status().state == "passive", 1.0)
+    sim.set_wheel_drop(False, "left")
+    time.sleep(1.5)
+    st = drv.status()
+    assert st.state == "passive" and st.auto_resumes == 0 and sim.mode == OIMode.PASSIVE
+    assert drv.set_velocity(0.1, 0.0).reason == "passive: wheel drop"

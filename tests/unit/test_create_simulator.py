@@ -92,6 +92,40 @@ def test_unplug_and_replug(sim):
     assert sim.stats().plug_count == 2
 
 
+def test_cut_link_leaves_the_command_pending_across_a_replug(sim):
+    with _open(sim) as port:
+        port.write(protocol.start() + protocol.safe()
+                   + protocol.drive_direct(right_mm_s=200, left_mm_s=200))
+        assert _wait(lambda: sim.wheel_speeds_mm_s() == (210.5, 210.5))
+        sim.cut_link(3, opcode=145)
+        port.write(protocol.drive_direct(right_mm_s=-500, left_mm_s=300))
+        assert _wait(lambda: not sim.is_plugged)
+    # the robot drives on with its last complete command; the cut one waits for 2 bytes
+    assert sim.pending_command() == protocol.drive_direct(right_mm_s=-500, left_mm_s=300)[:3]
+    assert sim.wheel_speeds_mm_s() == (210.5, 210.5)
+    sim.replug()
+    with _open(sim) as port:  # the next client's Start and Safe are taken as the data bytes
+        port.write(protocol.start() + protocol.safe())
+        assert _wait(lambda: sim.pending_command() == b"")
+        # left = 0x8083 (Start, Safe) = -32637, clamped: the robot now reverses at full speed
+        assert sim.mode == OIMode.SAFE and sim.requested_wheel_speeds_mm_s() == (-500, -500)
+    assert [c.opcode for c in sim.command_log()][-1] == 145
+
+
+def test_cut_link_without_opcode_and_automatic_replug(sim):
+    with _open(sim) as port:
+        sim.cut_link(2, replug_after_s=0.1)
+        port.write(protocol.start() + protocol.stream([7, 35]))
+        assert _wait(lambda: not sim.is_plugged)
+    assert sim.pending_command() == bytes([148])  # Start went through, the Stream was cut
+    assert sim.mode == OIMode.PASSIVE and sim.stream_ids() == ()
+    assert _wait(lambda: sim.is_plugged, 2.0) and sim.stats().plug_count == 2
+    for bad in (dict(keep_bytes=0), dict(keep_bytes=1, opcode=300),
+                dict(keep_bytes=1, replug_after_s=-1)):
+        with pytest.raises(HardwareConfigError):
+            sim.cut_link(**bad)
+
+
 def _garbage_bytes(seed):
     with CreateSimulator(seed=seed) as s, _open(s) as port:
         s.inject_garbage(64)  # no stream running: sent at once

@@ -53,7 +53,8 @@ def open_create_driver(params, on_sensor_state=None):
     params : dict
         ``port``, ``model`` (create2 | create1), ``baud`` (0 = model default),
         ``deadman_timeout_s``, ``max_speed_mps``, ``max_wheel_speed_mm_s``,
-        ``reconnect_period_s``, ``feedback_timeout_s`` (see the create_driver node README).
+        ``reconnect_period_s``, ``feedback_timeout_s``, ``auto_resume_safe``,
+        ``auto_resume_delay_s`` (see the create_driver node README).
     on_sensor_state : callable, optional
         Called with every decoded sensor frame, in the driver thread.
     """
@@ -70,6 +71,8 @@ def open_create_driver(params, on_sensor_state=None):
         max_wheel_speed_mm_s=int(params.get("max_wheel_speed_mm_s", 500)),
         reconnect_period_s=float(params.get("reconnect_period_s", 0.5)),
         feedback_timeout_s=float(params.get("feedback_timeout_s", 0.25)),
+        auto_resume_safe=bool(params.get("auto_resume_safe", False)),
+        auto_resume_delay_s=float(params.get("auto_resume_delay_s", 1.0)),
         baud=baud, on_sensor_state=on_sensor_state)
     return driver.start()
 

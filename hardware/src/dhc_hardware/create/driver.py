@@ -6,9 +6,15 @@ a zero-argument callable returning an open pyserial-``Serial``-like object
 ``timeout`` attribute, if present, is set to ``read_timeout_s``). Use
 :func:`dhc_hardware.create.transport.serial_transport_factory` for hardware.
 
-Connect sequence: Start (128), Safe (131) -- never Full -- then Stream (148) of
-``stream_packet_ids``; connected once a frame confirms Safe mode. A background
-thread parses the stream, integrates odometry and supervises:
+Connect sequence: 256 zero bytes (:func:`~dhc_hardware.create.protocol.flush`: they
+complete a command that a dying link cut off, which the robot's OI would otherwise
+still be waiting for), Start (128), Safe (131) -- never Full --, Drive Direct (0, 0),
+Drive (0 mm/s, radius ``nonce``) and Stream (148) of ``stream_packet_ids``. After every
+(re)connect and every OI mode change the wheel state is unknown: velocity commands are
+refused until a stream frame shows Safe mode, requested velocities 0 (packets 39, 41,
+42) and the requested radius (packet 40) equal to the nonce of the last stop sequence,
+i.e. a frame generated after the robot executed the stop. A background thread parses
+the stream, integrates odometry and supervises:
 
 * deadman: zero wheel speeds once no :meth:`CreateDriver.set_velocity` came for
   ``deadman_timeout_s``;
@@ -26,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import random
 import threading
 import time
 
@@ -39,11 +46,22 @@ from dhc_hardware.errors import PORT_ERRORS, DeviceStateError, HardwareConfigErr
 logger = logging.getLogger(__name__)
 
 DEFAULT_STREAM_IDS = {
-    CREATE2: (7, 9, 10, 11, 12, 21, 22, 23, 24, 25, 26, 34, 35, 41, 42, 43, 44),
-    CREATE1: (7, 9, 10, 11, 12, 19, 20, 21, 22, 23, 24, 25, 26, 34, 35, 41, 42),
+    CREATE2: (7, 9, 10, 11, 12, 21, 22, 23, 24, 25, 26, 34, 35, 39, 40, 41, 42, 43, 44),
+    CREATE1: (7, 9, 10, 11, 12, 19, 20, 21, 22, 23, 24, 25, 26, 34, 35, 39, 40, 41, 42),
 }
-_REQUIRED_IDS = {CREATE2: {7, 35, 43, 44}, CREATE1: {7, 35, 19, 20}}
+STOP_CONFIRM_IDS = frozenset((39, 40, 41, 42))
+"""Requested velocity / radius / right / left velocity: how the driver confirms a stop."""
+_REQUIRED_IDS = {CREATE2: {7, 35, 43, 44} | STOP_CONFIRM_IDS,
+                 CREATE1: {7, 35, 19, 20} | STOP_CONFIRM_IDS}
 _MODE_CHANGE_WAIT_S = 0.02
+PASSIVE_SLEEP_WARNING_S = 240.0
+"""Warn after this long in Passive: a Create 2 sleeps after 5 minutes in Passive mode."""
+# Radii used as the nonce of a stop sequence: Drive (0 mm/s, radius) does not move the
+# robot and packet 40 reports the radius. Excluded: the spin specials -1 / +1, 0, and
+# multiples of 256 (a cut Drive command completed by the flush's zeros has a radius
+# low byte of 0, so no stale value can equal a nonce).
+_NONCE_RADII = tuple(r for r in range(-protocol.MAX_RADIUS_MM, protocol.MAX_RADIUS_MM + 1)
+                     if r & 0xFF and r not in (-1, 1))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,11 +80,16 @@ class CreateDriverConfig:
     baud: int = 0
     wheel_base_m: float = 0.0
     wheel_variance_m: float = 1e-4
+    auto_resume_safe: bool = False
+    auto_resume_delay_s: float = 1.0
 
     def __post_init__(self):
         validate_model(self.model)
+        if not isinstance(self.auto_resume_safe, bool):
+            raise HardwareConfigError(f"auto_resume_safe: must be a bool, got {self.auto_resume_safe!r}")
         for name in ("deadman_timeout_s", "max_speed_mps", "read_timeout_s", "reconnect_period_s",
-                     "feedback_timeout_s", "connect_timeout_s", "wheel_base_m", "wheel_variance_m"):
+                     "feedback_timeout_s", "connect_timeout_s", "wheel_base_m", "wheel_variance_m",
+                     "auto_resume_delay_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value <= 0:
@@ -107,7 +130,9 @@ class CreateStatus:
 
     ``state`` is one of ``"disconnected"``, ``"connecting"``, ``"ok"``,
     ``"passive"`` (Safe mode fell back; see ``passive_reason``), ``"no feedback"``,
-    ``"full"`` (someone put the robot in Full mode), ``"closed"``.
+    ``"confirming stop"`` (a stop sequence was sent and the stream has not shown it
+    executed yet: commands are refused), ``"full"`` (someone put the robot in Full
+    mode), ``"closed"``.
     """
 
     connected: bool
@@ -127,6 +152,17 @@ class CreateStatus:
     bytes_discarded: int
     reconnect_count: int
     stream_restarts: int
+    stop_confirmed: bool
+    """True once the robot reported the last stop sequence executed (see module doc)."""
+    stop_sequences: int
+    """Stop sequences sent (connects, stream restarts, mode changes, resume_safe)."""
+    last_stop_confirm_s: float | None
+    """Time from sending the last confirmed stop sequence to its confirmation, s."""
+    passive_for_s: float | None
+    """Time since the robot fell back to Passive (None unless latched), s. A Create 2
+    sleeps after 5 minutes in Passive."""
+    auto_resumes: int
+    """Automatic returns to Safe attempted (``auto_resume_safe``)."""
     commands_clamped: int
     commands_rejected: int
     deadman_stops: int
@@ -174,6 +210,11 @@ class CreateDriver:
         Default 0.235 (Create 2) / 0.258 (Create 1).
     wheel_variance_m : float
         Odometry wheel-travel variance per metre (m^2/m).
+    auto_resume_safe : bool
+        After a Passive fall-back (wheel drop, cliff), go back to Safe by itself once
+        no wheel drop, cliff or charger has been reported for ``auto_resume_delay_s``
+        (s); off by default: someone should look at a robot that found a cliff. A
+        Create 2 left in Passive sleeps after 5 minutes and no longer answers.
     on_sensor_state : callable, optional
         Called with each :class:`~dhc_hardware.create.packets.SensorState`, in the
         driver thread (keep it short; exceptions are logged and swallowed).
@@ -183,7 +224,7 @@ class CreateDriver:
                  max_speed_mps=0.5, max_wheel_speed_mm_s=500, stream_packet_ids=None,
                  read_timeout_s=0.02, reconnect_period_s=0.5, feedback_timeout_s=0.25,
                  connect_timeout_s=1.0, baud=None, wheel_base_m=None, wheel_variance_m=1e-4,
-                 on_sensor_state=None):
+                 auto_resume_safe=False, auto_resume_delay_s=1.0, on_sensor_state=None):
         if not callable(transport_factory):
             raise HardwareConfigError("transport_factory: must be a zero-argument callable")
         validate_model(model)
@@ -194,7 +235,8 @@ class CreateDriver:
             read_timeout_s=read_timeout_s, reconnect_period_s=reconnect_period_s,
             feedback_timeout_s=feedback_timeout_s, connect_timeout_s=connect_timeout_s,
             baud=baud or protocol.DEFAULT_BAUD[model],
-            wheel_base_m=wheel_base_m or WHEEL_BASE_M[model], wheel_variance_m=wheel_variance_m)
+            wheel_base_m=wheel_base_m or WHEEL_BASE_M[model], wheel_variance_m=wheel_variance_m,
+            auto_resume_safe=auto_resume_safe, auto_resume_delay_s=auto_resume_delay_s)
         if on_sensor_state is not None and not callable(on_sensor_state):
             raise HardwareConfigError("on_sensor_state: must be callable or None")
         self.model = model
@@ -223,8 +265,19 @@ class CreateDriver:
         self._last_restart_t = 0.0
         self._last_cmd_t = 0.0
         self._wheels = (0, 0)
-        self._counts = dict(reconnect=0, restarts=0, clamped=0, rejected=0, deadman=0)
+        self._counts = dict(reconnect=0, restarts=0, clamped=0, rejected=0, deadman=0,
+                            stop_sequences=0, auto_resumes=0)
         self._last_error = None
+        self._rng = random.Random()  # nonces only: seeded from the OS, never reproducible
+        self._stop_nonce = None
+        self._stop_confirmed = False
+        self._stop_sent_t = 0.0
+        self._last_stop_confirm_s = None
+        self._last_mode = None
+        self._passive_since = None
+        self._hazard_clear_since = None
+        self._last_resume_t = 0.0
+        self._sleep_warned = False
 
     # ------------------------------------------------------------------ lifecycle
     def start(self):
@@ -256,7 +309,7 @@ class CreateDriver:
             t, self._transport = self._transport, None
             if t is not None:
                 try:
-                    t.write(protocol.drive_direct(right_mm_s=0, left_mm_s=0))
+                    t.write(protocol.flush() + protocol.drive_direct(right_mm_s=0, left_mm_s=0))
                     if self.model == CREATE2:
                         t.write(protocol.stop())
                     else:
@@ -270,6 +323,7 @@ class CreateDriver:
         with self._lock:
             self._connected = False
             self._closed = True
+            self._stop_confirmed = False
             self._wheels = (0, 0)
 
     def __enter__(self):
@@ -285,8 +339,8 @@ class CreateDriver:
         Sent as Drive Direct after clamping: ``|v| <= max_speed_mps``, then both wheel
         speeds scaled so that neither exceeds ``max_wheel_speed_mm_s``. Non-finite
         input is rejected (wheels zeroed). Returns a :class:`VelocityCommandResult`;
-        it says ``sent=False`` with a reason when not connected, Passive or without
-        feedback.
+        it says ``sent=False`` with a reason when not connected, Passive, without
+        feedback or before the robot confirmed the last stop sequence.
         """
         now = time.monotonic()
         cfg = self.config
@@ -321,21 +375,22 @@ class CreateDriver:
         return VelocityCommandResult(sent, clamped, left, right, None if sent else "write failed")
 
     def resume_safe(self, timeout_s=1.0):
-        """Send Safe (131) after a Passive fall-back and wait for a frame in Safe mode.
+        """Leave a Passive fall-back: send the stop sequence with Safe (131) and wait
+        until a frame shows Safe mode and the stop executed.
 
-        Raises DeviceStateError if the robot is not back in Safe within ``timeout_s``
-        (e.g. a wheel is still dropped), or if not connected.
+        Raises DeviceStateError if that does not happen within ``timeout_s`` (e.g. a
+        wheel is still dropped: the robot falls back at once), or if not connected.
         """
         with self._lock:
             if not self._connected:
                 raise DeviceStateError("not connected")
             self._confirmed = False
-        if not self._send(protocol.safe()):
+        if not self._send_mode_sequence(safe=True):
             raise DeviceStateError("could not send Safe")
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             with self._lock:
-                if self._confirmed:
+                if self._stop_confirmed:
                     return
             time.sleep(0.005)
         with self._lock:
@@ -369,6 +424,8 @@ class CreateDriver:
                 state = "no feedback"
             elif s is not None and s.oi_mode == OIMode.FULL:
                 state = "full"
+            elif not self._stop_confirmed:
+                state = "confirming stop"
             else:
                 state = "ok"
             bumps = drops = cliffs = battery = None
@@ -389,7 +446,12 @@ class CreateDriver:
                 last_frame_age_s=None if self._last_frame_t is None else now - self._last_frame_t,
                 good_frames=stats.good_frames, corrupt_frames=stats.corrupt_frames,
                 bytes_discarded=stats.bytes_discarded, reconnect_count=c["reconnect"],
-                stream_restarts=c["restarts"], commands_clamped=c["clamped"],
+                stream_restarts=c["restarts"], stop_confirmed=self._stop_confirmed,
+                stop_sequences=c["stop_sequences"],
+                last_stop_confirm_s=self._last_stop_confirm_s,
+                passive_for_s=None if self._passive_since is None or not self._latched
+                else now - self._passive_since,
+                auto_resumes=c["auto_resumes"], commands_clamped=c["clamped"],
                 commands_rejected=c["rejected"], deadman_stops=c["deadman"],
                 wheel_command_mm_s=self._wheels, last_error=self._last_error)
 
@@ -401,6 +463,8 @@ class CreateDriver:
             return f"passive: {self._passive_reason}"
         if not self._feedback_ok:
             return "no feedback"
+        if not self._stop_confirmed:
+            return "stop not confirmed"
         return None
 
     def _send(self, data):
@@ -446,6 +510,8 @@ class CreateDriver:
             self._connected = False
             self._feedback_ok = False
             self._confirmed = False
+            self._stop_confirmed = False
+            self._last_mode = None
 
     def _read(self, t):
         n = t.in_waiting
@@ -499,6 +565,11 @@ class CreateDriver:
             else:
                 self._odom.update(state.distance_mm, state.angle_deg, now)
             mode = state.oi_mode
+            if mode != self._last_mode and self._stop_confirmed:
+                self._stop_confirmed = False  # every mode change: wheel state unknown
+                logger.warning("create: OI mode %r -> %r: wheel state unknown until a stop "
+                               "is confirmed", self._last_mode, mode)
+            self._last_mode = mode
             if mode == OIMode.SAFE and not self._confirmed:
                 self._confirmed = True
                 if self._latched:
@@ -506,10 +577,18 @@ class CreateDriver:
                 self._latched, self._passive_reason = False, None
             elif mode == OIMode.PASSIVE and self._confirmed:
                 self._confirmed = False
-                self._latched = True
+                self._latch()
                 self._passive_reason = _passive_reason(state)
                 self._wheels = (0, 0)
                 logger.warning("create: robot dropped to Passive (%s)", self._passive_reason)
+            if (not self._stop_confirmed and self._stop_nonce is not None
+                    and mode == OIMode.SAFE and state.requested_radius_mm == self._stop_nonce
+                    and state.requested_velocity_mm_s == 0
+                    and state.requested_right_velocity_mm_s == 0
+                    and state.requested_left_velocity_mm_s == 0):
+                self._stop_confirmed = True
+                self._stop_nonce = None
+                self._last_stop_confirm_s = now - self._stop_sent_t
         callback = self.on_sensor_state
         if callback is not None:
             try:
@@ -518,6 +597,7 @@ class CreateDriver:
                 logger.exception("create: on_sensor_state callback failed")
 
     def _supervise(self, now):
+        self._auto_resume(now)
         cfg = self.config
         with self._lock:
             connected = self._connected
@@ -529,6 +609,11 @@ class CreateDriver:
             moving = self._wheels != (0, 0)
             deadman = moving and now - self._last_cmd_t > cfg.deadman_timeout_s
             restart = lost and now - self._last_restart_t >= cfg.reconnect_period_s
+            # frames arrive but show no executed stop (a mode change, or the stop was
+            # lost): send the stop sequence again
+            unconfirmed = (connected and not lost and not self._latched
+                           and not self._stop_confirmed
+                           and now - self._stop_sent_t >= cfg.reconnect_period_s)
         if moving and (deadman or lost):
             if self._send_wheels(0, 0) and deadman:
                 with self._lock:
@@ -542,16 +627,85 @@ class CreateDriver:
                 with self._lock:
                     self._odom.relatch()
             self._send_mode_sequence()
+        elif unconfirmed:
+            with self._lock:
+                s = self._sensor
+                refused = not self._confirmed and s is not None and s.oi_mode == OIMode.PASSIVE
+                if refused:  # Safe was sent but the robot stays in Passive
+                    self._latch()
+                    self._passive_reason = "safe refused: " + _passive_reason(s)
+            if refused:
+                logger.warning("create: robot stays in Passive (%s)", self._passive_reason)
+            else:
+                logger.warning("create: stop not confirmed %.3f s after the stop sequence; "
+                               "sending it again", now - self._stop_sent_t)
+                self._send_mode_sequence()
 
-    def _send_mode_sequence(self):
-        ok = self._send(protocol.start())
-        time.sleep(_MODE_CHANGE_WAIT_S)
+    def _latch(self):
+        """Enter the Passive latch (caller holds the lock)."""
+        if not self._latched:
+            self._passive_since = time.monotonic()
+            self._sleep_warned = False
+            self._hazard_clear_since = None
+        self._latched = True
+
+    def _auto_resume(self, now):
+        """``auto_resume_safe``: send Safe once the hazards have been clear long enough."""
+        cfg = self.config
         with self._lock:
-            latched = self._latched
-        if not latched:
-            ok = ok and self._send(protocol.safe())
-            time.sleep(_MODE_CHANGE_WAIT_S)
-        return ok and self._send(self._stream_cmd)
+            if not self._latched or not self._connected or not self._feedback_ok:
+                return
+            s = self._sensor
+            passive_for = now - (self._passive_since or now)
+            if passive_for > PASSIVE_SLEEP_WARNING_S and not self._sleep_warned:
+                self._sleep_warned = True
+                logger.warning("create: in Passive for %.0f s: a Create 2 sleeps after 5 minutes "
+                               "in Passive (wake it with the Clean button)", passive_for)
+            if not cfg.auto_resume_safe or s is None:
+                return
+            clear = not (s.any_wheel_drop or s.any_cliff or s.charging_sources)
+            if not clear:
+                self._hazard_clear_since = None
+                return
+            if self._hazard_clear_since is None:
+                self._hazard_clear_since = now
+            due = (now - self._hazard_clear_since >= cfg.auto_resume_delay_s
+                   and now - self._last_resume_t >= cfg.reconnect_period_s)
+            if due:
+                self._last_resume_t = now
+                self._counts["auto_resumes"] += 1
+                reason = self._passive_reason
+        if due:
+            logger.warning("create: %s cleared for %.1f s: returning to Safe (auto_resume_safe)",
+                           reason, cfg.auto_resume_delay_s)
+            self._send_mode_sequence(safe=True)
+
+    def _new_nonce(self):
+        last = self._sensor.requested_radius_mm if self._sensor is not None else None
+        while True:
+            nonce = self._rng.choice(_NONCE_RADII)
+            if nonce != last and nonce != self._stop_nonce:
+                return nonce
+
+    def _send_mode_sequence(self, safe=None):
+        """Flush, Start, Safe (unless latched in Passive, or ``safe`` False), a stop
+        tagged with a fresh nonce radius, Stream. The wheel state is unknown until
+        :meth:`_handle_frame` sees the nonce executed."""
+        with self._lock:
+            with_safe = (not self._latched) if safe is None else safe
+            nonce = self._new_nonce()
+            self._stop_nonce = nonce
+            self._stop_confirmed = False
+            self._confirmed = False  # Start passes through Passive: not a Safe fall-back
+            self._stop_sent_t = time.monotonic()
+            self._counts["stop_sequences"] += 1
+        ok = True
+        for chunk in stop_sequence(self._stream_cmd, nonce, with_safe):
+            ok = ok and self._send(chunk)
+            if chunk[-1] in (protocol.Opcode.START, protocol.Opcode.SAFE):
+                # let the chunk go out on the line (10 bits a byte), then the mode settle
+                time.sleep(_MODE_CHANGE_WAIT_S + 10.0 * len(chunk) / self.config.baud)
+        return ok
 
     def _try_connect(self):
         cfg = self.config
@@ -584,13 +738,16 @@ class CreateDriver:
                 ok = self._pump(cfg.connect_timeout_s,
                                 lambda: self._parser.good_frames > frames_before + 1)
             else:
-                ok = self._pump(cfg.connect_timeout_s, lambda: self._confirmed)
+                ok = self._pump(cfg.connect_timeout_s, lambda: self._stop_confirmed)
                 if not ok and self._parser.good_frames > frames_before:
-                    with self._lock:  # frames arrive but the robot refused Safe
-                        self._latched = True
-                        s = self._sensor
-                        self._passive_reason = ("safe refused: " + _passive_reason(s)) if s \
-                            else "safe refused"
+                    with self._lock:
+                        if not self._confirmed:  # frames arrive but the robot refused Safe
+                            self._latch()
+                            s = self._sensor
+                            self._passive_reason = ("safe refused: " + _passive_reason(s)) \
+                                if s else "safe refused"
+                    # else: Safe but the stop not (yet) seen executed: connected, commands
+                    # refused, the supervisor re-sends the stop sequence
                     ok = True
         except PORT_ERRORS as exc:
             self._drop_transport(f"connect failed: {exc}")
@@ -601,7 +758,7 @@ class CreateDriver:
         with self._lock:
             self._connected = True
             self._feedback_ok = True
-            self._wheels = (0, 0)  # Start (Passive) stopped the wheels
+            self._wheels = (0, 0)  # the last wheel command sent was the stop sequence
             self._last_restart_t = time.monotonic()
             if self._ever_connected:
                 self._counts["reconnect"] += 1
@@ -622,6 +779,32 @@ class CreateDriver:
             if done():
                 return True
         return bool(done())
+
+
+def stop_sequence(stream_cmd, nonce_radius_mm, safe=True):
+    """The byte chunks of the driver's (re)connect / stop sequence, in sending order.
+
+    Parameters
+    ----------
+    stream_cmd : bytes
+        The Stream (148) request to end with.
+    nonce_radius_mm : int
+        Radius of the tagging Drive (0 mm/s, radius) command, see the module doc.
+    safe : bool
+        Include Safe (131); False while latched in Passive.
+
+    Returns
+    -------
+    list of bytes
+        ``[flush + Start, Safe, Drive Direct(0, 0) + Drive(0, nonce) + Stream]``
+        (without the Safe chunk if ``safe`` is False).
+    """
+    chunks = [protocol.flush() + protocol.start()]
+    if safe:
+        chunks.append(protocol.safe())
+    chunks.append(protocol.drive_direct(right_mm_s=0, left_mm_s=0)
+                  + protocol.drive(0, nonce_radius_mm) + stream_cmd)
+    return chunks
 
 
 def _passive_reason(state):

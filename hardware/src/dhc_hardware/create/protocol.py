@@ -200,6 +200,31 @@ def stream(packet_ids, model=CREATE2, baud_bps=None):
     return bytes((Opcode.STREAM, len(ids), *ids))
 
 
+FLUSH_LENGTH = 256
+"""Zero bytes sent by :func:`flush`: the longest data of any OI command (Stream /
+Query List with 255 ids: a count byte and 255 ids)."""
+
+
+def flush():
+    """:data:`FLUSH_LENGTH` zero bytes that complete any partially received command.
+
+    The OI has no serial watchdog: a command cut off by a dying link (some of its
+    data bytes missing) stays pending in the robot's parser, across a reconnect, and
+    swallows the next bytes as its data -- Start and Safe included. Zero bytes fill
+    the missing data with the smallest values (a zero count ends a Stream, Query
+    List, Song or Script request; zero data bytes of Drive / Drive Direct / PWM are
+    a stop or a short partial value that the stop command sent next overrides).
+    Once the pending command is complete, the remaining zeros arrive at a command
+    boundary, where 0 is no opcode and is ignored. 256 bytes take 22 ms at
+    115200 baud (44 ms at 57600).
+
+    Not covered: a cut Baud (129) command (a zero data byte selects 300 baud); the
+    driver never sends Baud. Create 1 only: a cut Demo (136) would start demo 0, a cut
+    Wait Event (158) would wait for event 0; neither is sent by the driver.
+    """
+    return bytes(FLUSH_LENGTH)
+
+
 def pause_resume_stream(resume):
     """Pause/Resume Stream (150) [0 pause | 1 resume]."""
     if not isinstance(resume, bool):
@@ -252,6 +277,11 @@ class CommandDecoder:
     def reset(self):
         """Forget a partially received command."""
         self._buf.clear()
+
+    @property
+    def pending(self):
+        """bytes: the start of a command whose data bytes have not all arrived yet."""
+        return bytes(self._buf)
 
     def feed(self, data):
         """Add received bytes; return the list of complete :class:`Command` objects."""

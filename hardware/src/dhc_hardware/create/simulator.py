@@ -110,6 +110,8 @@ class CreateSimulator:
         self._garbage = bytearray()
         self._drop_p = 0.0
         self._stall_until = 0.0
+        self._cut = None
+        self._replug_at = None
         self._log = collections.deque(maxlen=4096)
         self._frames_sent = self._bytes_sent = self._bytes_dropped = 0
         self._garbage_sent = self._commands = self._plug_count = 0
@@ -182,7 +184,8 @@ class CreateSimulator:
         os.replace(tmp, self._link)
         self._master, self._slave, self._pty_path = master, slave, path
         self._plug_count += 1
-        self._decoder.reset()
+        # no decoder reset: the robot's OI parser is on the far side of the cable and
+        # keeps a half-received command across a reconnect (it has no serial watchdog)
         logger.info("create simulator %s -> %s", self._link, path)
 
     def _close_pty(self):
@@ -240,6 +243,34 @@ class CreateSimulator:
             raise HardwareConfigError(f"n_bytes: must be an int in 1..65536, got {n_bytes!r}")
         with self._lock:
             self._garbage += bytes(self._rng.getrandbits(8) for _ in range(n_bytes))
+
+    def cut_link(self, keep_bytes, opcode=None, replug_after_s=None):
+        """Let the link die in the middle of a command.
+
+        The next command starting with ``opcode`` (any next bytes if None) reaches
+        the robot only up to its first ``keep_bytes`` bytes (opcode included); the
+        rest of it and everything after is lost and the pty is unplugged, like a
+        cable pulled or a USB adapter resetting mid-write. The robot's OI parser keeps
+        the partial command (see :meth:`pending_command`) and will take the next bytes
+        it receives as the missing data. ``replug_after_s`` replugs automatically.
+        """
+        if isinstance(keep_bytes, bool) or not isinstance(keep_bytes, int) or keep_bytes < 1:
+            raise HardwareConfigError(f"keep_bytes: must be an int >= 1, got {keep_bytes!r}")
+        if opcode is not None and (isinstance(opcode, bool) or not isinstance(opcode, int)
+                                   or not 0 <= opcode <= 255):
+            raise HardwareConfigError(f"opcode: must be a byte value or None, got {opcode!r}")
+        if replug_after_s is not None and not (isinstance(replug_after_s, (int, float))
+                                               and math.isfinite(replug_after_s)
+                                               and replug_after_s >= 0):
+            raise HardwareConfigError(f"replug_after_s: must be seconds >= 0, got {replug_after_s!r}")
+        with self._lock:
+            self._cut = {"keep": keep_bytes, "opcode": opcode, "seen": 0,
+                         "armed": opcode is None, "replug_after_s": replug_after_s}
+
+    def pending_command(self):
+        """bytes: a partially received command waiting in the OI parser (b"" if none)."""
+        with self._lock:
+            return self._decoder.pending
 
     def set_drop_probability(self, p):
         """Drop each outgoing byte with probability ``p`` (0 <= p <= 1)."""
@@ -402,7 +433,13 @@ class CreateSimulator:
             out = bytearray()
             with self._lock:
                 now = time.monotonic()
+                if self._replug_at is not None and now >= self._replug_at:
+                    self._replug_at = None
+                    self._plug_requested = True
                 self._advance(now)
+                cut = False
+                if self._cut is not None and data:
+                    data, cut = self._apply_cut(data, out)
                 for cmd in self._decoder.feed(data):
                     self._commands += 1
                     self._log.append(LoggedCommand(now, cmd.opcode, cmd.data))
@@ -419,6 +456,39 @@ class CreateSimulator:
                     out += self._with_garbage(b"")
                 if out:
                     self._write(bytes(out))
+                if cut:
+                    after = self._cut["replug_after_s"]
+                    self._cut = None
+                    self._close_pty()
+                    self._plug_requested = False
+                    self._replug_at = None if after is None else now + after
+                    logger.info("create simulator: link cut, %r pending in the OI",
+                                self._decoder.pending)
+
+    def _apply_cut(self, data, out):
+        """Bytes of ``data`` that reach the OI before an armed cut fires, and whether it did."""
+        cut = self._cut
+        if not cut["armed"]:
+            pos = 0
+            while pos < len(data):  # find the opcode at a command boundary
+                if data[pos] == cut["opcode"] and not self._decoder.pending:
+                    cut["armed"] = True
+                    break
+                self._feed_one(data[pos], out)
+                pos += 1
+            if not cut["armed"]:
+                return b"", False
+            data = data[pos:]
+        take = cut["keep"] - cut["seen"]
+        cut["seen"] += min(take, len(data))
+        return bytes(data[:take]), cut["seen"] >= cut["keep"]
+
+    def _feed_one(self, byte, out):
+        now = time.monotonic()
+        for cmd in self._decoder.feed(bytes((byte,))):
+            self._commands += 1
+            self._log.append(LoggedCommand(now, cmd.opcode, cmd.data))
+            out += self._model.handle(cmd)
 
     def _with_garbage(self, frame):
         if not self._garbage:

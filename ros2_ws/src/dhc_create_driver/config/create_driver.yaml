@@ -3,8 +3,8 @@
 create_driver:
   # true: 'port' is the fake world's simulated Create pty link
   use_fake_hardware: false
-  # serial device of the Create (USB cable / FTDI)
-  port: /dev/ttyUSB0
+  # serial device of the Create (USB cable / FTDI); /dev/dhc_create is the link made by the shipped udev rules (udev/99-dhc-serial.rules)
+  port: /dev/dhc_create
   # robot model: create2 (115200 baud, encoder odometry) or create1 (57600 baud)
   model: create2
   # serial baud rate [bit/s]; 0 = the model's default
@@ -19,6 +19,10 @@ create_driver:
   reconnect_period_s: 0.5
   # no sensor frame for this long = 'no feedback' [s]
   feedback_timeout_s: 0.25
+  # after a Passive fall-back (cliff, wheel drop) return to Safe by itself once the hazard has cleared; off: call resume_safe (a Create 2 left in Passive sleeps after 5 minutes)
+  auto_resume_safe: false
+  # with auto_resume_safe: time the hazards must stay clear [s]
+  auto_resume_delay_s: 1.0
   # odom publish rate [Hz]
   odom_rate_hz: 50.0
   # frame id of odom (REP 105); namespaced robots use a prefix

@@ -22,7 +22,8 @@ from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifec
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: 'port' is the fake world's simulated Create pty link"),
-    "port": ("/dev/ttyUSB0", "serial device of the Create (USB cable / FTDI)"),
+    "port": ("/dev/dhc_create", "serial device of the Create (USB cable / FTDI); /dev/dhc_create is the "
+                                "link made by the shipped udev rules (udev/99-dhc-serial.rules)"),
     "model": ("create2", "robot model: create2 (115200 baud, encoder odometry) or create1 (57600 baud)"),
     "baud": (0, "serial baud rate [bit/s]; 0 = the model's default"),
     "deadman_timeout_s": (0.2, "wheels stop when no cmd_vel arrived for this long [s]"),
@@ -30,6 +31,10 @@ PARAMETERS = {
     "max_wheel_speed_mm_s": (500, "per-wheel speed limit [mm/s] (OI maximum 500)"),
     "reconnect_period_s": (0.5, "retry period after the port disappeared [s]"),
     "feedback_timeout_s": (0.25, "no sensor frame for this long = 'no feedback' [s]"),
+    "auto_resume_safe": (False, "after a Passive fall-back (cliff, wheel drop) return to Safe by itself once "
+                                "the hazard has cleared; off: call resume_safe (a Create 2 left in Passive "
+                                "sleeps after 5 minutes)"),
+    "auto_resume_delay_s": (1.0, "with auto_resume_safe: time the hazards must stay clear [s]"),
     "odom_rate_hz": (50.0, "odom publish rate [Hz]"),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),
@@ -205,7 +210,9 @@ class CreateDriverNode(LifecycleNode):
         level = {"ok": DiagnosticStatus.OK, "passive": DiagnosticStatus.WARN}.get(st.state, DiagnosticStatus.ERROR)
         values = {k: getattr(st, k) for k in ("state", "oi_mode", "passive_reason", "last_frame_age_s",
                                                 "good_frames", "corrupt_frames", "bytes_discarded",
-                                                "reconnect_count", "stream_restarts", "commands_clamped",
+                                                "reconnect_count", "stream_restarts", "stop_confirmed",
+                                                "stop_sequences", "last_stop_confirm_s", "passive_for_s",
+                                                "auto_resumes", "commands_clamped",
                                                 "commands_rejected", "deadman_stops", "wheel_command_mm_s",
                                                 "last_error")}
         arr = DiagnosticArray()
