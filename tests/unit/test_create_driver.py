@@ -244,10 +244,14 @@ def test_create1_distance_angle_odometry():
         assert drv.status().wheel_drops == (False, False, False)
         _leg(drv, 0.5)
         _turn(drv, math.pi / 2)
+        time.sleep(1.3)  # an angle read (every 0.75-1.25 s) bounds the heading after the turn
         _leg(drv, 0.5)
         time.sleep(0.1)
         pos_err, th_err = pose_error(drv, sim)
-        # angle packets are whole degrees (remainders kept by the robot): < 1 deg of heading
+        # the angle packet is whole degrees, truncated and reset at every read: each read
+        # bounds the heading to its 1-degree interval, to its middle when the prediction
+        # from the requested velocities misses it (the turn is too unsteady to learn the
+        # gain): measured 0.13-0.37 deg and 1-2.5 mm in 3 runs
         assert pos_err < 0.015 and th_err < math.radians(1.0)
         drv.close()
         assert wait_for(lambda: sim.mode == OIMode.PASSIVE and sim.stream_ids() != (), 1.0)
@@ -548,3 +552,44 @@ def test_passive_stays_latched_without_auto_resume(rig):
     st = drv.status()
     assert st.state == "passive" and st.auto_resumes == 0 and sim.mode == OIMode.PASSIVE
     assert drv.set_velocity(0.1, 0.0).reason == "passive: wheel drop"
+
+
+def _turn_at(sim, drv, rate_rad_s, seconds):
+    """Turn in place at a constant commanded rate; returns the true heading change (rad)."""
+    total, last = 0.0, sim.pose()[2]
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        drv.set_velocity(0.0, rate_rad_s)
+        time.sleep(0.02)
+        th = sim.pose()[2]
+        total += wrap_angle(th - last)
+        last = th
+    drv.set_velocity(0.0, 0.0)
+    time.sleep(0.05)
+    return total + wrap_angle(sim.pose()[2] - last)
+
+
+@pytest.mark.parametrize("speed_model", ["exact", "quantized"])
+def test_create1_slow_turn_heading_survives_the_angle_truncation(speed_model):
+    """The simulated Create 1 truncates and resets the angle at every read, as the real one
+    does: a 20 deg/s turn read every 15 ms shows no rotation at all. With the angle read
+    once a second and the requested wheel velocities in between, the heading is kept."""
+    rate = math.radians(20.0)
+    errors = {}
+    for period in (0.0, 1.0):
+        sim = CreateSimulator(CREATE1, seed=4, speed_model=speed_model).start()
+        drv = CreateDriver(serial_transport_factory(sim.link_path, 57600, 0.02), CREATE1,
+                           angle_read_period_s=period).start()
+        try:
+            assert drv.wait_connected(3.0), drv.status()
+            true_turn = _turn_at(sim, drv, rate, 4.5)
+            reads = drv.odometry().updates
+            time.sleep(1.2)  # one more angle read after the stop
+            assert drv.odometry().updates > reads
+            errors[period] = abs(wrap_angle(drv.odometry().theta_rad - true_turn))
+            assert true_turn > math.radians(80)
+        finally:
+            drv.close()
+            sim.stop()
+    assert errors[0.0] > math.radians(70)        # the libcreate way: the turn is lost
+    assert errors[1.0] < math.radians(2.0), math.degrees(errors[1.0])

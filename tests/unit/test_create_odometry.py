@@ -4,8 +4,9 @@ import math
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from dhc_hardware.create.odometry import (MM_PER_COUNT, DistanceAngleOdometry, EncoderOdometry,
-                                          encoder_delta, wrap_angle)
+from dhc_hardware.create.odometry import (MM_PER_COUNT, Create1HeadingOdometry,
+                                          DistanceAngleOdometry, EncoderOdometry, encoder_delta,
+                                          truncated_angle_bounds_deg, wrap_angle)
 from dhc_hardware.errors import HardwareConfigError
 
 DET = settings(derandomize=True, max_examples=200, deadline=None)
@@ -83,6 +84,19 @@ def test_relatch_ignores_jump():
     assert odo.estimate().x_m == pytest.approx(x + 10 * MM_PER_COUNT * 1e-3)
 
 
+def test_plausibility_check_after_a_gap_keeps_a_stall_and_relatches_a_reboot():
+    odo = EncoderOdometry()
+    odo.update(1000, 1000, 0.0)
+    # 0.5 s gap at 0.2 m/s: 225 counts, within 0.6 m/s * 0.5 s + 20 = 695 counts: kept
+    odo.update(1225, 1225, 0.5, check_plausible=True)
+    assert odo.estimate().x_m == pytest.approx(225 * MM_PER_COUNT * 1e-3)
+    x = odo.estimate().x_m
+    odo.update(3, 0, 1.0, check_plausible=True)  # rebooted: counts back near 0
+    assert odo.estimate().x_m == x
+    odo.update(13, 10, 1.015)
+    assert odo.estimate().x_m == pytest.approx(x + 10 * MM_PER_COUNT * 1e-3)
+
+
 def test_distance_angle_square():
     odo = DistanceAngleOdometry()
     t = 0.0
@@ -131,3 +145,77 @@ def test_wrap_angle():
     assert wrap_angle(math.pi) == pytest.approx(-math.pi)
     assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_angle(-0.1) == pytest.approx(-0.1)
+
+
+def test_truncated_angle_bounds():
+    assert truncated_angle_bounds_deg(5) == (5.0, 6.0)
+    assert truncated_angle_bounds_deg(-5) == (-6.0, -5.0)
+    assert truncated_angle_bounds_deg(0) == (-1.0, 1.0)
+
+
+def _create1_frames(odo, actual_deg_s, requested_mm_s, seconds, read_every, seed=0,
+                    read_last=True):
+    """Feed a turn in place at ``actual_deg_s`` while the wheels report the request
+    (+requested, -requested) mm/s, the angle read (truncated toward zero, reset) every
+    0.75..1.25 ``read_every`` 15 ms frames (as the driver varies its read period).
+    Returns the true turn (rad)."""
+    import random
+    rng = random.Random(seed)
+    acc = 0.0
+    n = round(seconds / 0.015)
+    next_read = read_every
+    for k in range(1, n + 1):
+        acc += actual_deg_s * 0.015
+        angle = None
+        if k >= next_read or (k == n and read_last):
+            angle, acc = int(acc), 0.0
+            next_read = k + round(read_every * rng.uniform(0.75, 1.25))
+        odo.update(0, requested_mm_s, -requested_mm_s, angle, k * 0.015)
+    return math.radians(actual_deg_s * n * 0.015)
+
+
+def _wheel_mm_s(rate_deg_s, b=0.258):
+    return round(math.radians(rate_deg_s) * b / 2 * 1e3)
+
+
+@pytest.mark.parametrize("actual, requested", [(20.0, 20.0), (90.0, 90.0), (30.2, 20.0),
+                                               (-45.0, -30.0), (93.5, 90.0)])
+def test_create1_heading_odometry_keeps_slow_and_fast_turns(actual, requested):
+    odo = Create1HeadingOdometry()
+    odo.update(0, 0, 0, 0, 0.0)          # reference read
+    wheel = _wheel_mm_s(requested)
+    true = _create1_frames(odo, actual, wheel, 36.0, read_every=67)
+    # every read is bounded by its 1-deg truncation interval and the gain converges:
+    # measured 0.2 - 1.1 deg per 360 deg over 36 s (2 - 9 turns; 90 deg/s: 0.24)
+    per_turn = abs(wrap_angle(odo.estimate().theta_rad - true)) * 2 * math.pi / abs(true)
+    assert per_turn < math.radians(1.5)
+    requested_rate = math.degrees(2 * wheel * 1e-3 / 0.258)
+    assert odo.gain == pytest.approx(actual / requested_rate, rel=0.005)  # 0.2 % seen
+
+
+def test_create1_heading_odometry_without_reads_drifts_and_reads_every_frame_lose_slow_turns():
+    """What the estimator fixes: angle read every frame (truncated: 0 at 20 deg/s) and the
+    requested velocities alone (30 vs 20 deg/s) both lose the heading."""
+    every_frame = DistanceAngleOdometry()
+    acc = 0.0
+    for k in range(1, 1201):
+        acc += 20.0 * 0.015
+        every_frame.update(0, int(acc), k * 0.015)
+        acc = 0.0
+    assert every_frame.estimate().theta_rad == 0.0          # 18 s at 20 deg/s: nothing
+    odo = Create1HeadingOdometry()
+    odo.update(0, 0, 0, 0, 0.0)
+    _create1_frames(odo, 30.2, _wheel_mm_s(20.0), 0.9, read_every=10_000, read_last=False)
+    assert odo.estimate().theta_rad == pytest.approx(math.radians(20.0 * 0.9), rel=0.02)
+
+
+def test_create1_heading_odometry_reference_and_passive():
+    odo = Create1HeadingOdometry()
+    odo.update(0, 0, 0, 57, 0.0)         # the first read only sets the reference
+    assert odo.estimate().theta_rad == 0.0 and odo.reads == 0
+    odo.update(10, 100, -100, None, 0.015, driving=False)
+    odo.update(10, 100, -100, None, 0.030, driving=False)   # Passive: no turn predicted
+    assert odo.estimate().theta_rad == 0.0 and odo.estimate().x_m == pytest.approx(0.02)
+    odo.relatch()
+    odo.update(0, 0, 0, -12, 1.0)
+    assert odo.estimate().theta_rad == 0.0

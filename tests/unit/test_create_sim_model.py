@@ -84,17 +84,38 @@ def test_encoder_rollover_int16():
     assert left == -right - 1 or left == -right  # floor of the negative count
 
 
-def test_distance_angle_keep_remainders():
-    m = CreateModel(CREATE1, speed_model="exact")
-    send(m, protocol.start(), protocol.safe(), protocol.drive_direct(right_mm_s=77, left_mm_s=33))
+def _read_distance_angle(m, period_s, seconds):
     dist = ang = 0
-    for _ in range(200):
-        run(m, 0.015)
+    for _ in range(round(seconds / period_s)):
+        run(m, period_s)
         v = m.sensor_values((19, 20))
         dist, ang = dist + v[19], ang + v[20]
-    T = 3.0
-    assert dist == pytest.approx(55 * T, abs=1)  # integer reports keep the fractions
-    assert ang == pytest.approx(math.degrees(44e-3 * T / 0.258), abs=1)
+    return dist, ang
+
+
+def test_distance_angle_keep_remainders():
+    m = CreateModel(CREATE1, speed_model="exact", angle_keeps_remainder=True)
+    send(m, protocol.start(), protocol.safe(), protocol.drive_direct(right_mm_s=77, left_mm_s=33))
+    dist, ang = _read_distance_angle(m, 0.015, 3.0)
+    assert dist == pytest.approx(55 * 3.0, abs=1)  # integer reports keep the fractions
+    assert ang == pytest.approx(math.degrees(44e-3 * 3.0 / 0.258), abs=1)
+    assert CreateModel(CREATE2).angle_keeps_remainder
+
+
+def test_create1_angle_is_truncated_and_reset_at_every_read():
+    """The real Create 1: whole degrees, the fraction lost at each read. 14.7 deg/s read
+    every 15 ms is 0.22 deg a read: no turn at all; read once a second, 14 of 14.7."""
+    m = CreateModel(CREATE1, speed_model="exact")
+    assert not m.angle_keeps_remainder
+    send(m, protocol.start(), protocol.safe(), protocol.drive_direct(right_mm_s=77, left_mm_s=11))
+    rate = math.degrees(66e-3 / 0.258)
+    dist, ang = _read_distance_angle(m, 0.015, 3.0)
+    assert ang == 0 and dist == pytest.approx(44 * 3.0, abs=1)  # distance keeps its remainder
+    _, ang = _read_distance_angle(m, 1.0, 3.0)
+    assert ang == 3 * math.floor(rate) == 42
+    send(m, protocol.drive_direct(right_mm_s=11, left_mm_s=77))
+    _, ang = _read_distance_angle(m, 1.0, 1.0)
+    assert ang == -14  # toward zero for a clockwise turn too
 
 
 def test_safe_fallbacks():

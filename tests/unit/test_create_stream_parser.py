@@ -167,3 +167,17 @@ def test_frames_in_arbitrary_garbage_all_recovered(garbages, seed, strict, chunk
     assert p.good_frames == len(out) >= len(frames)
     s = p.stats()
     assert s.bytes_fed == s.good_bytes + s.bytes_discarded + s.buffered_bytes
+
+
+def test_two_expected_layouts_are_both_accepted():
+    a, b = (7, 19, 35), (7, 19, 35, 20)
+    values = {7: 0, 19: -3, 35: 2, 20: 4}
+    p = StreamParser(CREATE1, a)
+    p.add_expected_ids(b)
+    data = build_stream_frame(a, values, CREATE1) + build_stream_frame(b, values, CREATE1) \
+        + build_stream_frame((7, 35), values, CREATE1)
+    frames = p.feed(data)
+    assert frames == [{7: 0, 19: -3, 35: 2}, {7: 0, 19: -3, 35: 2, 20: 4}]
+    assert p.corrupt_frames == 1 and p.expected_ids == a
+    with pytest.raises(HardwareConfigError):
+        StreamParser(CREATE1).add_expected_ids(b)

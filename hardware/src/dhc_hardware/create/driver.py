@@ -37,7 +37,8 @@ import threading
 import time
 
 from dhc_hardware.create import protocol
-from dhc_hardware.create.odometry import WHEEL_BASE_M, DistanceAngleOdometry, EncoderOdometry
+from dhc_hardware.create.odometry import WHEEL_BASE_M, Create1HeadingOdometry, \
+    DistanceAngleOdometry, EncoderOdometry
 from dhc_hardware.create.packets import CREATE1, CREATE2, OIMode, decode_sensor_state, \
     expand_ids, packet_table, validate_model
 from dhc_hardware.create.stream_parser import StreamParser
@@ -47,12 +48,24 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_STREAM_IDS = {
     CREATE2: (7, 9, 10, 11, 12, 21, 22, 23, 24, 25, 26, 34, 35, 39, 40, 41, 42, 43, 44),
-    CREATE1: (7, 9, 10, 11, 12, 19, 20, 21, 22, 23, 24, 25, 26, 34, 35, 39, 40, 41, 42),
+    CREATE1: (7, 9, 10, 11, 12, 19, 21, 22, 23, 24, 25, 26, 34, 35, 39, 40, 41, 42),
 }
+"""Default streams. The Create 1's has no angle (20): the driver reads it every
+``angle_read_period_s`` by switching to the stream plus packet 20 for one frame (with
+``angle_read_period_s=0`` packet 20 is added to every frame instead)."""
 STOP_CONFIRM_IDS = frozenset((39, 40, 41, 42))
 """Requested velocity / radius / right / left velocity: how the driver confirms a stop."""
+ANGLE_PACKET = 20
 _REQUIRED_IDS = {CREATE2: {7, 35, 43, 44} | STOP_CONFIRM_IDS,
-                 CREATE1: {7, 35, 19, 20} | STOP_CONFIRM_IDS}
+                 CREATE1: {7, 35, 19} | STOP_CONFIRM_IDS}
+
+
+def default_stream_ids(model, angle_read_period_s=1.0):
+    """The default ``stream_packet_ids`` of ``model`` (see :data:`DEFAULT_STREAM_IDS`)."""
+    ids = DEFAULT_STREAM_IDS[validate_model(model)]
+    if model == CREATE1 and angle_read_period_s == 0:
+        ids = ids[:6] + (ANGLE_PACKET,) + ids[6:]
+    return ids
 _MODE_CHANGE_WAIT_S = 0.02
 PASSIVE_SLEEP_WARNING_S = 240.0
 """Warn after this long in Passive: a Create 2 sleeps after 5 minutes in Passive mode."""
@@ -82,6 +95,7 @@ class CreateDriverConfig:
     wheel_variance_m: float = 1e-4
     auto_resume_safe: bool = False
     auto_resume_delay_s: float = 1.0
+    angle_read_period_s: float = 1.0
 
     def __post_init__(self):
         validate_model(self.model)
@@ -94,6 +108,9 @@ class CreateDriverConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value <= 0:
                 raise HardwareConfigError(f"{name}: must be a finite number > 0, got {value!r}")
+        a = self.angle_read_period_s
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) or a < 0:
+            raise HardwareConfigError(f"angle_read_period_s: must be a finite number >= 0, got {a!r}")
         w = self.max_wheel_speed_mm_s
         if isinstance(w, bool) or not isinstance(w, int) or not 0 < w <= protocol.MAX_WHEEL_SPEED_MM_S:
             raise HardwareConfigError(f"max_wheel_speed_mm_s: must be an int in 1..500, got {w!r}")
@@ -101,13 +118,27 @@ class CreateDriverConfig:
         table = packet_table(self.model)
         if not ids or not all(isinstance(p, int) and table.is_valid(p) for p in ids):
             raise HardwareConfigError(f"stream_packet_ids: invalid for {self.model}: {ids!r}")
-        missing = _REQUIRED_IDS[self.model] - set(expand_ids(ids, self.model))
+        carried = set(expand_ids(ids, self.model))
+        missing = _REQUIRED_IDS[self.model] - carried
+        if self.model == CREATE1 and self.angle_read_period_s == 0:
+            missing |= {ANGLE_PACKET} - carried
         if missing:
             raise HardwareConfigError(f"stream_packet_ids: must include packets {sorted(missing)}")
+        if self.slow_angle_reads and ANGLE_PACKET in carried:
+            raise HardwareConfigError(
+                "stream_packet_ids: must not carry the angle (20) on a create1 with "
+                "angle_read_period_s > 0 (every read resets it; the driver reads it itself)")
         try:
             protocol.stream(ids, self.model, self.baud)
+            if self.slow_angle_reads:
+                protocol.stream(tuple(ids) + (ANGLE_PACKET,), self.model, self.baud)
         except (HardwareConfigError, ValueError) as exc:
             raise HardwareConfigError(f"stream_packet_ids: {exc}") from None
+
+    @property
+    def slow_angle_reads(self):
+        """True if the Create 1 angle is read every ``angle_read_period_s``."""
+        return self.model == CREATE1 and self.angle_read_period_s > 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -215,6 +246,13 @@ class CreateDriver:
         no wheel drop, cliff or charger has been reported for ``auto_resume_delay_s``
         (s); off by default: someone should look at a robot that found a cliff. A
         Create 2 left in Passive sleeps after 5 minutes and no longer answers.
+    angle_read_period_s : float
+        Create 1 only: read the angle packet (20) once per this period instead of in
+        every 15 ms frame (each read drops the fraction of a degree) and predict the
+        heading in between from the requested wheel velocities
+        (:class:`~dhc_hardware.create.odometry.Create1HeadingOdometry`); 0 = packet 20
+        in every frame (:class:`~dhc_hardware.create.odometry.DistanceAngleOdometry`,
+        loses turns slower than ~67 deg/s).
     on_sensor_state : callable, optional
         Called with each :class:`~dhc_hardware.create.packets.SensorState`, in the
         driver thread (keep it short; exceptions are logged and swallowed).
@@ -224,19 +262,22 @@ class CreateDriver:
                  max_speed_mps=0.5, max_wheel_speed_mm_s=500, stream_packet_ids=None,
                  read_timeout_s=0.02, reconnect_period_s=0.5, feedback_timeout_s=0.25,
                  connect_timeout_s=1.0, baud=None, wheel_base_m=None, wheel_variance_m=1e-4,
-                 auto_resume_safe=False, auto_resume_delay_s=1.0, on_sensor_state=None):
+                 auto_resume_safe=False, auto_resume_delay_s=1.0, angle_read_period_s=1.0,
+                 on_sensor_state=None):
         if not callable(transport_factory):
             raise HardwareConfigError("transport_factory: must be a zero-argument callable")
         validate_model(model)
         self.config = CreateDriverConfig(
             model=model, deadman_timeout_s=deadman_timeout_s, max_speed_mps=max_speed_mps,
             max_wheel_speed_mm_s=max_wheel_speed_mm_s,
-            stream_packet_ids=tuple(stream_packet_ids or DEFAULT_STREAM_IDS[model]),
+            stream_packet_ids=tuple(stream_packet_ids
+                                    or default_stream_ids(model, angle_read_period_s)),
             read_timeout_s=read_timeout_s, reconnect_period_s=reconnect_period_s,
             feedback_timeout_s=feedback_timeout_s, connect_timeout_s=connect_timeout_s,
             baud=baud or protocol.DEFAULT_BAUD[model],
             wheel_base_m=wheel_base_m or WHEEL_BASE_M[model], wheel_variance_m=wheel_variance_m,
-            auto_resume_safe=auto_resume_safe, auto_resume_delay_s=auto_resume_delay_s)
+            auto_resume_safe=auto_resume_safe, auto_resume_delay_s=auto_resume_delay_s,
+            angle_read_period_s=angle_read_period_s)
         if on_sensor_state is not None and not callable(on_sensor_state):
             raise HardwareConfigError("on_sensor_state: must be callable or None")
         self.model = model
@@ -245,7 +286,19 @@ class CreateDriver:
         cfg = self.config
         self._stream_cmd = protocol.stream(cfg.stream_packet_ids, model, cfg.baud)
         self._parser = StreamParser(model, cfg.stream_packet_ids)
-        odo_cls = EncoderOdometry if model == CREATE2 else DistanceAngleOdometry
+        if cfg.slow_angle_reads:
+            angle_ids = cfg.stream_packet_ids + (ANGLE_PACKET,)
+            self._angle_stream_cmd = protocol.stream(angle_ids, model, cfg.baud)
+            self._parser.add_expected_ids(angle_ids)
+            odo_cls = Create1HeadingOdometry
+        else:
+            self._angle_stream_cmd = None
+            odo_cls = EncoderOdometry if model == CREATE2 else DistanceAngleOdometry
+        self._angle_phase = "idle"     # "requested": stream + 20 asked; "returning": back
+        self._angle_request_t = 0.0
+        self._last_angle_read_t = 0.0
+        self._angle_read_wait_s = cfg.angle_read_period_s
+        self._after_gap = False
         self._odom = odo_cls(wheel_base_m=cfg.wheel_base_m, wheel_variance_m=cfg.wheel_variance_m)
         self._lock = threading.RLock()
         self._io_lock = threading.RLock()
@@ -268,7 +321,7 @@ class CreateDriver:
         self._counts = dict(reconnect=0, restarts=0, clamped=0, rejected=0, deadman=0,
                             stop_sequences=0, auto_resumes=0)
         self._last_error = None
-        self._rng = random.Random()  # nonces only: seeded from the OS, never reproducible
+        self._rng = random.Random()  # nonces and read-period jitter: seeded from the OS
         self._stop_nonce = None
         self._stop_confirmed = False
         self._stop_sent_t = 0.0
@@ -560,8 +613,16 @@ class CreateDriver:
             self._sensor = state
             self._last_frame_t = now
             self._feedback_ok = True
+            angle_read = False
             if self.model == CREATE2:
-                self._odom.update(state.left_encoder_counts, state.right_encoder_counts, now)
+                self._odom.update(state.left_encoder_counts, state.right_encoder_counts, now,
+                                  check_plausible=self._after_gap)
+                self._after_gap = False
+            elif self._angle_stream_cmd is not None:
+                angle_read = state.angle_deg is not None
+                self._odom.update(state.distance_mm, state.requested_right_velocity_mm_s or 0,
+                                  state.requested_left_velocity_mm_s or 0, state.angle_deg, now,
+                                  driving=state.oi_mode in (OIMode.SAFE, OIMode.FULL))
             else:
                 self._odom.update(state.distance_mm, state.angle_deg, now)
             mode = state.oi_mode
@@ -570,12 +631,10 @@ class CreateDriver:
                 logger.warning("create: OI mode %r -> %r: wheel state unknown until a stop "
                                "is confirmed", self._last_mode, mode)
             self._last_mode = mode
-            if mode == OIMode.SAFE and not self._confirmed:
-                self._confirmed = True
-                if self._latched:
-                    logger.info("create: back in Safe mode")
-                self._latched, self._passive_reason = False, None
-            elif mode == OIMode.PASSIVE and self._confirmed:
+            # _confirmed (Safe reached after our last stop sequence) is set only by a
+            # frame that shows the sequence's nonce: frames still in flight from before
+            # the sequence (Safe), then the Passive of its Start, must not count as a fall-back
+            if mode == OIMode.PASSIVE and self._confirmed:
                 self._confirmed = False
                 self._latch()
                 self._passive_reason = _passive_reason(state)
@@ -589,6 +648,15 @@ class CreateDriver:
                 self._stop_confirmed = True
                 self._stop_nonce = None
                 self._last_stop_confirm_s = now - self._stop_sent_t
+                if not self._confirmed:
+                    self._confirmed = True
+                    if self._latched:
+                        logger.info("create: back in Safe mode")
+                    self._latched, self._passive_reason = False, None
+        if angle_read:
+            self._angle_read_done(now)
+        elif self._angle_phase == "returning":
+            self._angle_phase = "idle"
         callback = self.on_sensor_state
         if callback is not None:
             try:
@@ -598,6 +666,8 @@ class CreateDriver:
 
     def _supervise(self, now):
         self._auto_resume(now)
+        if self._angle_stream_cmd is not None and self._connected and self._feedback_ok:
+            self._schedule_angle_read(now)
         cfg = self.config
         with self._lock:
             connected = self._connected
@@ -623,9 +693,11 @@ class CreateDriver:
                 self._last_restart_t = now
                 self._counts["restarts"] += 1
                 self._confirmed = False
-            if self.model == CREATE2:
-                with self._lock:
-                    self._odom.relatch()
+            with self._lock:
+                # the robot may have rebooted (counts restart) or just stalled (counts
+                # continue): the first frame after the gap decides (Create 1: the angle
+                # since the last read is kept either way)
+                self._after_gap = True
             self._send_mode_sequence()
         elif unconfirmed:
             with self._lock:
@@ -640,6 +712,37 @@ class CreateDriver:
                 logger.warning("create: stop not confirmed %.3f s after the stop sequence; "
                                "sending it again", now - self._stop_sent_t)
                 self._send_mode_sequence()
+
+    def _angle_read_done(self, now):
+        """A frame carried the angle: switch the stream back to the list without it."""
+        self._last_angle_read_t = now
+        if self._angle_phase == "requested":
+            self._angle_phase = "returning"
+            self._angle_request_t = now
+            self._send(self._stream_cmd)
+
+    def _schedule_angle_read(self, now):
+        """Create 1 slow angle reads: ask for one frame with packet 20 every period;
+        re-send a Stream request that got lost."""
+        cfg = self.config
+        phase, since = self._angle_phase, now - self._angle_request_t
+        if phase == "idle" and now - self._last_angle_read_t >= self._angle_read_wait_s:
+            # reads of varying length (0.75..1.25 periods) narrow the learned gain faster
+            self._angle_read_wait_s = cfg.angle_read_period_s * self._rng.uniform(0.75, 1.25)
+            self._angle_phase, self._angle_request_t = "requested", now
+            self._send(self._angle_stream_cmd)
+        elif phase == "requested" and since >= cfg.reconnect_period_s:
+            self._angle_request_t = now
+            self._send(self._angle_stream_cmd)
+        elif phase == "returning" and since >= cfg.reconnect_period_s:
+            self._angle_request_t = now
+            self._send(self._stream_cmd)
+
+    def _relatch_odometry(self):
+        """The robot may have rebooted: forget cumulative references (caller holds the lock)."""
+        relatch = getattr(self._odom, "relatch", None)
+        if relatch is not None:
+            relatch()
 
     def _latch(self):
         """Enter the Passive latch (caller holds the lock)."""
@@ -700,7 +803,11 @@ class CreateDriver:
             self._stop_sent_t = time.monotonic()
             self._counts["stop_sequences"] += 1
         ok = True
-        for chunk in stop_sequence(self._stream_cmd, nonce, with_safe):
+        stream_cmd = self._stream_cmd
+        if self._angle_stream_cmd is not None:  # the first frames (re)set the angle reference
+            stream_cmd = self._angle_stream_cmd
+            self._angle_phase, self._angle_request_t = "requested", time.monotonic()
+        for chunk in stop_sequence(stream_cmd, nonce, with_safe):
             ok = ok and self._send(chunk)
             if chunk[-1] in (protocol.Opcode.START, protocol.Opcode.SAFE):
                 # let the chunk go out on the line (10 bits a byte), then the mode settle
@@ -724,9 +831,9 @@ class CreateDriver:
             probe_base = self._parser.good_frames
             was_streaming = self._pump(3 * protocol.STREAM_PERIOD_S + cfg.read_timeout_s,
                                        lambda: self._parser.good_frames > probe_base)
-            if not was_streaming and self.model == CREATE2:
+            if not was_streaming:
                 with self._lock:
-                    self._odom.relatch()
+                    self._relatch_odometry()
             with self._lock:
                 self._confirmed = False
                 frames_before = self._parser.good_frames
@@ -741,11 +848,10 @@ class CreateDriver:
                 ok = self._pump(cfg.connect_timeout_s, lambda: self._stop_confirmed)
                 if not ok and self._parser.good_frames > frames_before:
                     with self._lock:
-                        if not self._confirmed:  # frames arrive but the robot refused Safe
+                        s = self._sensor
+                        if s is not None and s.oi_mode == OIMode.PASSIVE:  # Safe refused
                             self._latch()
-                            s = self._sensor
-                            self._passive_reason = ("safe refused: " + _passive_reason(s)) \
-                                if s else "safe refused"
+                            self._passive_reason = "safe refused: " + _passive_reason(s)
                     # else: Safe but the stop not (yet) seen executed: connected, commands
                     # refused, the supervisor re-sends the stop sequence
                     ok = True

@@ -214,12 +214,26 @@ class EncoderOdometry(DiffDriveOdometry):
         self.mm_per_count = float(mm_per_count)
         self._last = None
 
+    MAX_WHEEL_SPEED_M_S = 0.5
+    """Fastest wheel travel the OI commands (500 mm/s): bounds a plausible encoder step."""
+
     def relatch(self):
         """Forget the reference counts (the robot may have rebooted)."""
         self._last = None
 
-    def update(self, left_counts, right_counts, stamp_s):
-        """Integrate a new pair of encoder readings; returns the estimate."""
+    def update(self, left_counts, right_counts, stamp_s, check_plausible=False):
+        """Integrate a new pair of encoder readings; returns the estimate.
+
+        With ``check_plausible`` (after a gap in the stream: the robot may or may not
+        have rebooted) a step larger than the wheels can travel at 500 mm/s since the
+        previous reading (plus 20 counts) re-latches instead of being integrated.
+        """
+        if self._last is not None and check_plausible:
+            gap = max(0.0, float(stamp_s) - self._stamp)
+            limit = self.MAX_WHEEL_SPEED_M_S * 1.2 * gap * 1e3 / self.mm_per_count + 20
+            if max(abs(encoder_delta(left_counts, self._last[0])),
+                   abs(encoder_delta(right_counts, self._last[1]))) > limit:
+                self._last = None
         if self._last is None:
             self._last = (left_counts, right_counts)
             self._stamp = float(stamp_s)
@@ -243,3 +257,170 @@ class DistanceAngleOdometry(DiffDriveOdometry):
         dth = math.radians(angle_deg)
         half = 0.5 * dth * self.wheel_base_m
         return self.integrate(ds - half, ds + half, stamp_s)
+
+
+def truncated_angle_bounds_deg(reading_deg):
+    """Interval (deg) of true turns that a Create 1 angle reading can come from.
+
+    The Create 1 reports whole degrees, the fraction truncated toward zero (as the
+    simulator models it; unverified against a real robot): a reading ``n > 0`` means
+    ``[n, n + 1)``, ``n < 0`` means ``(n - 1, n]``, ``0`` means ``(-1, 1)``.
+    """
+    n = int(reading_deg)
+    if n > 0:
+        return float(n), n + 1.0
+    if n < 0:
+        return n - 1.0, float(n)
+    return -1.0, 1.0
+
+
+class Create1HeadingOdometry(DiffDriveOdometry):
+    """Create 1 odometry that survives the angle packet's truncate-and-reset.
+
+    The Create 1 reports angle (20) in whole degrees since the previous read and drops
+    the fraction at every read: read every 15 ms, turns slower than ~67 deg/s are
+    lost entirely. This estimator is fed every stream frame:
+
+    * distance (19, mm) from every frame;
+    * heading between angle reads predicted from the requested wheel velocities
+      (41 right, 42 left, mm/s; the command in effect during the interval) times a
+      gain, the actual / requested turn rate (starts at 1, kept within [0.5, 2]).
+      Every read of at least ``MIN_LEARN_DEG`` over which the request stayed the same
+      gives the range of gains that would have predicted a turn inside the read's
+      truncation interval; the ranges of successive reads of one request are
+      intersected (restarted when the request changes or they stop overlapping) and
+      the gain is the middle of the intersection (reads of varying length narrow it;
+      the driver varies its read period for that). No turn is predicted outside
+      Safe / Full mode;
+    * at an angle read (the driver reads it rarely, ``angle_read_period_s``), the
+      heading change since the previous read is set to the prediction (re-made with
+      the gain just learned) if it lies in the interval the truncated reading allows
+      (:func:`truncated_angle_bounds_deg`), else to the middle of that interval: the
+      error per read is below 1 deg (0.5 deg when the prediction missed the interval,
+      1 deg for a reading of 0) whatever the prediction, and near 0 once the gain is
+      learned. The position since the previous read is re-integrated with the
+      corrected heading.
+
+    The first read after :meth:`relatch` only sets the reference (the robot's
+    accumulator holds an unknown turn from before).
+    """
+
+    GAIN_LIMITS = (0.5, 2.0)
+    MIN_LEARN_DEG = 3
+    """Reads of fewer degrees do not update the gain (truncation dominates)."""
+    MAX_DT_S = 0.1
+    """Longer gaps between frames predict nothing (the command in effect is unknown)."""
+    MAX_PATH = 2000
+    """Frames kept between reads to re-integrate the position after a correction."""
+
+    def __init__(self, wheel_base_m=WHEEL_BASE_M["create1"], **kw):
+        super().__init__(wheel_base_m, **kw)
+        self.gain = 1.0
+        self._gain_set = None         # feasible gains (lo, hi) for the request _gain_key
+        self._gain_key = None
+        self._steady = True           # the request has not changed since the last read
+        self._path = []               # (ds m, heading used rad, predicted turn so far rad)
+        self._pred_since_read = 0.0   # rad, applied since the last read (gain included)
+        self._raw_since_read = 0.0    # rad, requested-velocity prediction without the gain
+        self._last_req = None
+        self._last_stamp = None
+        self._need_reference = True
+        self.reads = 0
+
+    def relatch(self):
+        """The robot may have rebooted or been read by someone else: the next angle
+        read only sets the reference."""
+        self._need_reference = True
+        self._last_req = None
+        self._last_stamp = None
+        self._path.clear()
+
+    def update(self, distance_mm, right_mm_s, left_mm_s, angle_deg, stamp_s, driving=True):
+        """Integrate one frame.
+
+        Parameters
+        ----------
+        distance_mm : int
+            Packet 19 of the frame.
+        right_mm_s, left_mm_s : int
+            Packets 41 / 42 of the frame (the command now in effect).
+        angle_deg : int or None
+            Packet 20 if the frame carries it (an angle read), else None.
+        stamp_s : float
+            Arrival time of the frame (s).
+        driving : bool
+            The OI is in Safe or Full mode (Passive / Off do not drive).
+        """
+        b = self.wheel_base_m
+        raw = 0.0
+        if self._last_stamp is not None and self._last_req is not None:
+            dt = float(stamp_s) - self._last_stamp
+            if 0.0 < dt <= self.MAX_DT_S:
+                r, lft = self._last_req
+                raw = (r - lft) * 1e-3 / b * dt
+        self._last_stamp = float(stamp_s)
+        req = (right_mm_s, left_mm_s) if driving else (0, 0)
+        if req != self._last_req:
+            self._steady = False
+        key = self._last_req
+        self._last_req = req
+        pred = self.gain * raw
+        self._raw_since_read += raw
+        self._pred_since_read += pred
+        dth = pred
+        if angle_deg is not None:
+            if self._need_reference:
+                self._need_reference = False
+            else:
+                self.reads += 1
+                lo, hi = (math.radians(v) for v in truncated_angle_bounds_deg(angle_deg))
+                estimate = self._pred_since_read
+                if self._steady and self._learn(angle_deg, lo, hi, key):
+                    estimate = self.gain * self._raw_since_read  # re-predicted, new gain
+                # inside the interval: the prediction; outside, it is evidently off (a
+                # changing request, a gain not learned yet): the interval's middle
+                measured = estimate if lo <= estimate <= hi else 0.5 * (lo + hi)
+                correction = measured - self._pred_since_read
+                self._reintegrate(correction, self._pred_since_read - pred)
+                dth += correction
+            self._pred_since_read = self._raw_since_read = 0.0
+            self._steady = True
+            self._path.clear()
+        ds = distance_mm * 1e-3
+        half = 0.5 * dth * b
+        theta_before = self._theta
+        estimate = self.integrate(ds - half, ds + half, stamp_s)
+        if angle_deg is None and ds and len(self._path) < self.MAX_PATH:
+            self._path.append((ds, theta_before + 0.5 * dth, self._pred_since_read - 0.5 * pred))
+        return estimate
+
+    def _reintegrate(self, correction, predicted):
+        """Move the position as if the heading since the last read had been corrected
+        gradually (in proportion to the predicted turn, or to time when none was
+        predicted), not all at once at the read."""
+        if not self._path or correction == 0.0:
+            return
+        n = len(self._path)
+        dx = dy = 0.0
+        for k, (ds, theta, cum) in enumerate(self._path):
+            frac = cum / predicted if abs(predicted) > 1e-9 else (k + 0.5) / n
+            theta2 = theta + correction * frac
+            dx += ds * (math.cos(theta2) - math.cos(theta))
+            dy += ds * (math.sin(theta2) - math.sin(theta))
+        self._x += dx
+        self._y += dy
+
+    def _learn(self, angle_deg, lo_rad, hi_rad, key):
+        raw = self._raw_since_read
+        if abs(angle_deg) < self.MIN_LEARN_DEG or raw == 0.0 or (raw > 0) != (angle_deg > 0):
+            return False
+        g_lo, g_hi = sorted((lo_rad / raw, hi_rad / raw))  # gains consistent with this read
+        old = self._gain_set
+        if key != self._gain_key or old is None or g_lo > old[1] or g_hi < old[0]:
+            self._gain_set = (g_lo, g_hi)
+        else:
+            self._gain_set = (max(old[0], g_lo), min(old[1], g_hi))
+        self._gain_key = key
+        lo, hi = self.GAIN_LIMITS
+        self.gain = min(max(0.5 * (self._gain_set[0] + self._gain_set[1]), lo), hi)
+        return True

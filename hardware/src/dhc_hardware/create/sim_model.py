@@ -26,7 +26,11 @@ What is modelled (and what is a modelling choice, not the spec):
 * Encoders (Create 2): cumulative counts of the true wheel travel, floor()-ed and
   wrapped to int16; they follow the direction of motion.
 * Distance / angle: accumulated since the last report; each report returns the
-  integer part (truncated toward zero) and keeps the remainder.
+  integer part (truncated toward zero). Distance keeps the remainder. Angle: the
+  Create 1 resets it at every read (the fraction is lost: at a 15 ms stream period a
+  turn slower than ~67 deg/s reads as no turn, as reported against libcreate /
+  create_robot #28); the Create 2 model keeps the remainder (its driver uses the
+  encoders). ``angle_keeps_remainder`` overrides the model default.
 * Battery: charge drains by the modelled current (idle 150 mA + 0.6 mA per mm/s of
   wheel speed); voltage falls linearly with charge.
 * Stream frames larger than the 15 ms bandwidth of the current baud are truncated
@@ -73,11 +77,18 @@ class CreateModel:
         Initial ground-truth pose (x m, y m, theta rad).
     battery_capacity_mah, battery_charge_mah : float
         Battery capacity and initial charge.
+    angle_keeps_remainder : bool, optional
+        Angle (20) reports keep the fraction for the next report (default: Create 2
+        yes, Create 1 no -- truncated and reset like the real robot).
     """
 
     def __init__(self, model=CREATE2, speed_model="quantized", pose=(0.0, 0.0, 0.0),
-                 battery_capacity_mah=2696.0, battery_charge_mah=2500.0):
+                 battery_capacity_mah=2696.0, battery_charge_mah=2500.0,
+                 angle_keeps_remainder=None):
         self.model = validate_model(model)
+        if angle_keeps_remainder is None:
+            angle_keeps_remainder = model == CREATE2
+        self.angle_keeps_remainder = bool(angle_keeps_remainder)
         if speed_model not in _SPEED_MODELS:
             raise HardwareConfigError(f"speed_model: {speed_model!r} not in {_SPEED_MODELS}")
         if not 0 < battery_capacity_mah <= 65535 or not 0 <= battery_charge_mah <= battery_capacity_mah:
@@ -248,8 +259,10 @@ class CreateModel:
         value = max(-32768, min(32767, int(acc)))
         if name == "d":
             self._dist_acc -= value
-        else:
+        elif self.angle_keeps_remainder:
             self._angle_acc -= value
+        else:
+            self._angle_acc = 0.0
         return value
 
     def encoder_counts(self):

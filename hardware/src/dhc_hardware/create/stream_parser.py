@@ -98,6 +98,7 @@ class StreamParser:
         self._table = packet_table(model)
         self.model = model
         self._layout = None
+        self._layouts = None  # body size n -> expected layouts of that size
         self._learned = None
         if expected_ids is not None:
             self.set_expected_ids(expected_ids)
@@ -116,14 +117,26 @@ class StreamParser:
     def set_expected_ids(self, expected_ids):
         """Change the expected id list (after a new Stream request); None accepts any."""
         if expected_ids is None:
-            self._layout = None
+            self._layout = self._layouts = None
             return
+        self._layout = self._make_layout(expected_ids)
+        self._layouts = {self._layout.n: [self._layout]}
+
+    def add_expected_ids(self, expected_ids):
+        """Also accept frames of another id list (a driver that switches between two
+        Stream requests); frames of either layout are then returned."""
+        if self._layout is None:
+            raise HardwareConfigError("expected_ids: set_expected_ids first")
+        layout = self._make_layout(expected_ids)
+        self._layouts.setdefault(layout.n, []).append(layout)
+
+    def _make_layout(self, expected_ids):
         ids = tuple(expected_ids)
         bad = [p for p in ids if not self._table.is_valid(p)]
         if not ids or bad:
             raise HardwareConfigError(f"expected_ids: invalid packet ids {bad or ids!r} "
                                       f"for {self.model}")
-        self._layout = _Layout(self._table, ids)
+        return _Layout(self._table, ids)
 
     def reset(self):
         """Drop buffered bytes (counted as discarded), e.g. after a reconnect."""
@@ -156,7 +169,7 @@ class StreamParser:
         out = []
         pos = 0
         discarded = corrupt = good = good_bytes = 0
-        layout = self._layout
+        layouts = self._layouts
         find = buf.find
         while True:
             i = find(STREAM_HEADER, pos)
@@ -168,19 +181,20 @@ class StreamParser:
             pos = i
             if total - i < 2:
                 break
-            if layout is not None:
-                end = i + layout.length
-                if buf[i + 1] != layout.n:
-                    ok = False
-                elif end > total:
-                    break
-                elif sum(buf[i:end]) & 0xFF:
-                    ok = False
-                else:
-                    values = layout.struct.unpack_from(buf, i + 2)
-                    ok = layout.get_ids(values) == layout.ids
-                    if ok:
-                        out.append(dict(zip(layout.value_ids, layout.get_values(values))))
+            if layouts is not None:
+                candidates = layouts.get(buf[i + 1])
+                ok = False
+                if candidates is not None:
+                    end = i + candidates[0].length
+                    if end > total:
+                        break
+                    if not sum(buf[i:end]) & 0xFF:
+                        for layout in candidates:
+                            values = layout.struct.unpack_from(buf, i + 2)
+                            if layout.get_ids(values) == layout.ids:
+                                out.append(dict(zip(layout.value_ids, layout.get_values(values))))
+                                ok = True
+                                break
             else:
                 n = buf[i + 1]
                 end = i + n + 3
