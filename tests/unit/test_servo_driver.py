@@ -9,7 +9,7 @@ from dhc_hardware.errors import (DeviceStateError, DeviceTimeoutError, HardwareC
                                  ProtocolError, TransportError)
 from dhc_hardware.servo import control_table as ct
 from dhc_hardware.servo import protocol as p
-from dhc_hardware.servo.driver import PanServoDriver, PingInfo, ServoStatusError
+from dhc_hardware.servo.driver import HealthInfo, PanServoDriver, PingInfo, ServoStatusError
 from dhc_hardware.servo.simulator import ServoSimulator
 from dhc_hardware.servo.transport import serial_transport
 
@@ -44,8 +44,11 @@ def test_configure_selects_extended_position_and_torque(sim, driver):
     assert sim.register("operating_mode") == ct.MODE_EXTENDED_POSITION
     assert sim.register("torque_enable") == 1 and driver.torque_enabled()
     before = sim.counters().packets_received
-    driver.configure()  # mode already 4: no EEPROM write this time
-    assert sim.counters().packets_received - before == 4  # ping, torque off, read mode, torque on
+    sim.set_late_replies(0.0, 0.0)
+    driver.configure()  # EEPROM already right: no write, the torque is never switched off
+    # ping, read the EEPROM block 10..23, torque on
+    assert sim.counters().packets_received - before == 3
+    assert driver.eeprom.changes == () and driver.eeprom.operating_mode == ct.MODE_EXTENDED_POSITION
     assert driver.present_position() == pytest.approx(0.0, abs=0.5 * ONE_COUNT)
 
 
@@ -145,8 +148,10 @@ def test_lost_replies_are_retried(sim):
         sim.set_drop_probability(0.0)
         assert values == [0.0] * 20
         status = drv.status()
-        assert status.timeouts == status.retries > 0
-        assert status.timeouts == sim.counters().replies_dropped
+        # every lost reply is one timeout (of a read or of a resync); a loaded machine can
+        # add timeouts of replies that came late, which the resyncs then discard
+        assert status.timeouts >= sim.counters().replies_dropped > 0 and status.retries > 0
+        assert status.resyncs >= status.retries
 
 
 class _DamageFirstWrite:
@@ -272,3 +277,104 @@ def test_serial_transport_errors(tmp_path):
         serial_transport(str(tmp_path / "x"), baud=12345)
     with pytest.raises(HardwareConfigError):
         serial_transport(str(tmp_path / "x"), timeout=None)
+
+
+# ---------------------------------------------------------------- faults of issue 11
+_KNOWN_4_BYTE = {ct.GOAL_POSITION.address: 2048 + 300, ct.PROFILE_VELOCITY.address: 77,
+                 ct.PROFILE_ACCELERATION.address: 33, ct.BY_NAME["velocity_limit"].address: 350}
+
+
+def _naive_read(ser, address, size, timeout_s=0.05):
+    """What the driver did before issue 11: discard the input, send, accept the first
+    status of the right size. Returns the value or None (timeout)."""
+    ser.reset_input_buffer()
+    ser.write(p.build_read(1, address, size))
+    parser = p.StatusParser()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        parser.feed(ser.read(64))
+        st = parser.next_packet()
+        if st is not None and len(st.params) == size:
+            return int.from_bytes(st.params, "little", signed=True)
+    return None
+
+
+def _late_reply_reads(sim, read, n):
+    sim.set_late_replies(0.05, delay_s=0.08)  # later than the 0.05 s timeout
+    wrong = answered = 0
+    addresses = list(_KNOWN_4_BYTE)
+    for k in range(n):
+        address = addresses[k % len(addresses)]
+        value = read(address)
+        if value is not None:
+            answered += 1
+            wrong += value != _KNOWN_4_BYTE[address]
+    sim.set_late_replies(0.0, 0.0)
+    return wrong, answered
+
+
+def test_late_replies_never_give_a_wrong_value(sim, ready):
+    """5 % of the replies arrive after the read timed out. The driver matches every
+    reply to its request (size, and a resync read after each timeout): 0 wrong values
+    over 600 reads of four 4-byte registers. The same fault gives wrong values to a
+    driver that takes the first reply of the right size (the issue saw 77 in 1500)."""
+    ready.write_item(ct.GOAL_POSITION, 2048 + 300)
+    ready.write_item(ct.PROFILE_VELOCITY, 77)
+    ready.write_item(ct.PROFILE_ACCELERATION, 33)
+
+    def read(address):
+        return int.from_bytes(ready.read(address, 4), "little", signed=True)
+
+    wrong, answered = _late_reply_reads(sim, read, 600)
+    st = ready.status()
+    assert wrong == 0 and answered == 600
+    assert sim.counters().replies_late > 10 and st.resyncs >= st.timeouts > 10
+    with serial.Serial(sim.port, timeout=0.005) as ser:
+        wrong, answered = _late_reply_reads(sim, lambda a: _naive_read(ser, a, 4), 300)
+    assert wrong > 0
+
+
+@pytest.mark.parametrize("drive_mode, homing, field", [
+    (ct.DRIVE_MODE_REVERSE, 0, "reverse"), (ct.DRIVE_MODE_TIME_BASED, 0, "time-based"),
+    (0, 512, "Homing Offset 512")])
+def test_eeprom_left_by_the_vendor_tool_is_normalised_or_refused(sim, drive_mode, homing, field):
+    sim.set_register("drive_mode", drive_mode | ct.DRIVE_MODE_TORQUE_ON_BY_GOAL)
+    sim.set_register("homing_offset", homing)
+    with PanServoDriver(serial_transport(sim.port, timeout=0.005), eeprom_policy="refuse") as drv:
+        with pytest.raises(HardwareConfigError, match=field):
+            drv.configure()
+        assert sim.register("torque_enable") == 0 and sim.register("homing_offset") == homing
+    with PanServoDriver(serial_transport(sim.port, timeout=0.005)) as drv:  # normalise
+        drv.configure()
+        assert sim.register("drive_mode") == ct.DRIVE_MODE_TORQUE_ON_BY_GOAL  # other bits kept
+        assert sim.register("homing_offset") == 0 and drv.eeprom.changes
+        assert (drv.eeprom.drive_mode, drv.eeprom.homing_offset_counts) == \
+            (drive_mode | ct.DRIVE_MODE_TORQUE_ON_BY_GOAL, homing)
+        drv.set_goal(0.5)
+        drv.wait_until_reached(timeout_s=2.0)
+        assert sim.angle() == pytest.approx(0.5, abs=ONE_COUNT)  # not mirrored, not shifted
+
+
+def test_reboot_is_detected_and_the_configuration_reapplied(sim, ready):
+    ready.configure(profile_velocity_rad_s=2.0)
+    ready.set_goal(1.0)
+    ready.wait_until_reached(timeout_s=2.0)
+    assert not ready.motion_state().tick_jump
+    sim.brown_out(boot_time_s=0.0)
+    state = ready.motion_state()
+    assert state.tick_jump  # the tick restarted
+    assert ready.check_health() == HealthInfo(False, 2, 0)
+    ready.set_goal(0.5)  # accepted with the torque off ... and ignored: the fault
+    time.sleep(0.1)
+    assert sim.angle() == pytest.approx(1.0, abs=ONE_COUNT)
+    ready.reapply()
+    assert sim.register("torque_enable") == 1
+    assert sim.register("profile_velocity") == ct.rad_s_to_velocity_units(2.0)
+    ready.wait_until_reached(timeout_s=3.0)
+    assert sim.angle() == pytest.approx(0.5, abs=ONE_COUNT)
+    assert not ready.motion_state().tick_jump
+
+
+def test_eeprom_policy_is_validated(sim):
+    with pytest.raises(HardwareConfigError, match="eeprom_policy"):
+        PanServoDriver(serial_transport(sim.port, timeout=0.005), eeprom_policy="fix")

@@ -295,3 +295,116 @@ def test_constructor_validation():
                    {"initial_angle_rad": math.inf}):
         with pytest.raises(HardwareConfigError):
             ServoSimulator(**kwargs)
+
+
+# ---------------------------------------------------------------- faults of issue 11
+def _configured(ser, goal=None):
+    write(ser, ct.OPERATING_MODE, ct.MODE_EXTENDED_POSITION)
+    write(ser, ct.TORQUE_ENABLE, 1)
+    if goal is not None:
+        write(ser, ct.GOAL_POSITION, goal)
+
+
+def test_brown_out_resets_ram_restarts_the_tick_and_is_silent_while_booting(tmp_path):
+    clock = FakeClock()
+    with ServoSimulator(link_path=tmp_path / "dxl", clock=clock) as simulator, \
+            serial.Serial(simulator.port, timeout=0.01) as ser:
+        _configured(ser)
+        write(ser, ct.PROFILE_VELOCITY, 100)
+        clock.now += 20.0
+        assert simulator.register("realtime_tick") == 20000
+        simulator.brown_out(boot_time_s=0.5)
+        assert exchange(ser, p.build_ping(1), timeout=0.05)[0] is None  # booting
+        clock.now += 0.6
+        assert exchange(ser, p.build_ping(1))[0].params[:2] == bytes([0xFC, 0x03])
+        assert simulator.register("torque_enable") == 0 and simulator.register("profile_velocity") == 0
+        assert simulator.register("operating_mode") == ct.MODE_EXTENDED_POSITION  # EEPROM kept
+        assert simulator.register("realtime_tick") in (599, 600)
+        assert simulator.counters().power_ups == 1
+        # goals are accepted with the torque off, and ignored: the fault of issue 11
+        assert write(ser, ct.GOAL_POSITION, 3000).error == 0
+        clock.now += 1.0
+        assert simulator.register("present_position") == 2048
+
+
+def test_late_replies_keep_the_line_order(sim, line):
+    """A delayed reply holds back the ones after it (one line, one FIFO): the client sees
+    the late answer first, as the driver's resync assumes."""
+    sim.set_late_replies(1.0, delay_s=0.1)
+    line.write(p.build_read(1, ct.MOVING.address, 1) + p.build_read(1, 0, 2))
+    sim.set_late_replies(0.0, 0.0)
+    line.write(p.build_read(1, 7, 1))  # answered at once, but queued behind the late two
+    parser, statuses = p.StatusParser(), []
+    t0 = time.monotonic()
+    while len(statuses) < 3 and time.monotonic() - t0 < 1.0:
+        parser.feed(line.read(64))
+        while (st := parser.next_packet()) is not None:
+            statuses.append(st)
+    assert [len(st.params) for st in statuses] == [1, 2, 1]
+    assert statuses[1].params == bytes([0xFC, 0x03]) and statuses[2].params == bytes([1])
+    assert time.monotonic() - t0 >= 0.09
+    assert sim.counters().replies_late == 2
+    with pytest.raises(HardwareConfigError):
+        sim.set_late_replies(2.0, 0.1)
+
+
+def test_unplug_keeps_the_servo_state_and_replug_makes_a_new_pty(tmp_path):
+    link = tmp_path / "dxl"
+    with ServoSimulator(link_path=link) as simulator:
+        first = os.readlink(link)
+        with serial.Serial(simulator.port, timeout=0.01) as ser:
+            _configured(ser, goal=2548)
+            simulator.unplug()
+            assert not os.path.lexists(link) and not simulator.is_plugged
+            with pytest.raises(serial.SerialException):
+                for _ in range(5):
+                    ser.write(p.build_ping(1))
+                    ser.read(16)
+        simulator.replug()
+        assert os.readlink(link) != first or simulator.counters().plug_count == 2
+        with serial.Serial(simulator.port, timeout=0.01) as ser:
+            assert exchange(ser, p.build_read(1, ct.TORQUE_ENABLE.address, 1))[0].params == b"\x01"
+        assert simulator.register("goal_position") == 2548 and simulator.counters().plug_count == 2
+
+
+def test_reverse_drive_mode_mirrors_the_pan_and_time_based_profile_is_a_duration(tmp_path):
+    with ServoSimulator(link_path=tmp_path / "dxl", max_speed_rad_s=50.0) as simulator, \
+            serial.Serial(simulator.port, timeout=0.01) as ser:
+        simulator.set_register("drive_mode", ct.DRIVE_MODE_REVERSE)  # as the vendor tool left it
+        _configured(ser)
+        start = simulator.register("present_position")
+        assert start == -2048  # the centre mark reads mirrored
+        write(ser, ct.GOAL_POSITION, start + 500)
+        deadline = time.monotonic() + 2.0
+        while simulator.register("moving") and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert simulator.register("present_position") == start + 500
+        assert simulator.angle() == pytest.approx(-500 * ct.RAD_PER_COUNT)  # turned the other way
+    clock = FakeClock()
+    with ServoSimulator(link_path=tmp_path / "dxl2", clock=clock) as simulator, \
+            serial.Serial(simulator.port, timeout=0.01) as ser:
+        simulator.set_register("drive_mode", ct.DRIVE_MODE_TIME_BASED)
+        _configured(ser)
+        write(ser, ct.PROFILE_VELOCITY, 400)   # meant as 400 x 0.229 rpm: here 400 ms
+        write(ser, ct.GOAL_POSITION, 2048 + 1000)
+        clock.now += 0.2
+        assert simulator.register("present_position") == 2048 + 500  # half way in half the time
+        clock.now += 0.2
+        assert simulator.register("present_position") == 2048 + 1000
+        assert simulator.register("moving") == 0
+    with pytest.raises(HardwareConfigError):
+        ServoSimulator().set_register("drive_mode", 99)
+
+
+def test_ftdi_latency_timer_emulation(tmp_path):
+    from dhc_hardware.ftdi import latency_timer_path
+    with ServoSimulator(link_path=tmp_path / "dxl", ftdi_sysfs_root=tmp_path / "sys") as simulator, \
+            serial.Serial(simulator.port, timeout=0.005) as ser:
+        path = latency_timer_path(simulator.port, tmp_path / "sys")
+        assert open(path).read().strip() == "16"
+        exchange(ser, p.build_ping(1))
+        assert simulator.counters().latency_ms == 16
+        with open(path, "w") as fh:
+            fh.write("1\n")
+        exchange(ser, p.build_ping(1))
+        assert simulator.counters().latency_ms == 1

@@ -26,7 +26,9 @@ def open_servo_driver(params):
     ----------
     params : dict
         ``port``, ``baud``, ``servo_id``, ``timeout_s``, ``retries``, ``min_angle_rad``,
-        ``max_angle_rad``, ``zero_offset_counts`` (see the servo_driver node README).
+        ``max_angle_rad``, ``zero_offset_counts``, ``eeprom_policy`` (see the
+        servo_driver node README). The port is opened exclusively, with the FTDI latency
+        timer lowered where allowed.
     """
     from .servo.control_table import DEFAULT_ZERO_OFFSET_COUNTS
     from .servo.driver import PanServoDriver
@@ -39,10 +41,29 @@ def open_servo_driver(params):
                               retries=int(params.get("retries", 3)),
                               min_angle_rad=float(params.get("min_angle_rad", -3.141592653589793)),
                               max_angle_rad=float(params.get("max_angle_rad", 3.141592653589793)),
-                              zero_offset_counts=int(params.get("zero_offset_counts", DEFAULT_ZERO_OFFSET_COUNTS)))
+                              zero_offset_counts=int(params.get("zero_offset_counts", DEFAULT_ZERO_OFFSET_COUNTS)),
+                              eeprom_policy=str(params.get("eeprom_policy", "normalise")))
     except Exception:
         transport.close()
         raise
+
+
+def open_servo_supervisor(params):
+    """A :class:`~dhc_hardware.servo.supervisor.PanServoSupervisor` over
+    :func:`open_servo_driver` (not connected yet: call ``connect()``).
+
+    Parameters
+    ----------
+    params : dict
+        :func:`open_servo_driver`'s, plus ``profile_velocity_rad_s``,
+        ``health_check_period_s``, ``reconnect_period_s``.
+    """
+    from .servo.supervisor import PanServoSupervisor
+    profile = params.get("profile_velocity_rad_s")
+    return PanServoSupervisor(lambda: open_servo_driver(params),
+                              profile_velocity_rad_s=None if profile is None else float(profile),
+                              health_check_period_s=float(params.get("health_check_period_s", 0.5)),
+                              reconnect_period_s=float(params.get("reconnect_period_s", 1.0)))
 
 
 def open_create_driver(params, on_sensor_state=None):
@@ -54,7 +75,7 @@ def open_create_driver(params, on_sensor_state=None):
         ``port``, ``model`` (create2 | create1), ``baud`` (0 = model default),
         ``deadman_timeout_s``, ``max_speed_mps``, ``max_wheel_speed_mm_s``,
         ``reconnect_period_s``, ``feedback_timeout_s``, ``auto_resume_safe``,
-        ``auto_resume_delay_s`` (see the create_driver node README).
+        ``auto_resume_delay_s``, ``angle_read_period_s`` (see the create_driver node README).
     on_sensor_state : callable, optional
         Called with every decoded sensor frame, in the driver thread.
     """
@@ -73,6 +94,7 @@ def open_create_driver(params, on_sensor_state=None):
         feedback_timeout_s=float(params.get("feedback_timeout_s", 0.25)),
         auto_resume_safe=bool(params.get("auto_resume_safe", False)),
         auto_resume_delay_s=float(params.get("auto_resume_delay_s", 1.0)),
+        angle_read_period_s=float(params.get("angle_read_period_s", 1.0)),
         baud=baud, on_sensor_state=on_sensor_state)
     return driver.start()
 

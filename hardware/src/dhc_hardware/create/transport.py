@@ -5,9 +5,11 @@ import math
 
 from dhc_hardware.create.protocol import BAUD_RATES
 from dhc_hardware.errors import HardwareConfigError, TransportError
+from dhc_hardware.ftdi import DEFAULT_SYSFS_ROOT, apply_low_latency
 
 
-def serial_transport_factory(port, baud=115200, timeout=0.02, write_timeout=0.5, exclusive=True):
+def serial_transport_factory(port, baud=115200, timeout=0.02, write_timeout=0.5, exclusive=True,
+                             low_latency=True, sysfs_root=DEFAULT_SYSFS_ROOT):
     """Return a zero-argument callable that opens ``port`` with pyserial.
 
     Parameters
@@ -24,6 +26,12 @@ def serial_transport_factory(port, baud=115200, timeout=0.02, write_timeout=0.5,
         Write timeout in seconds; a stuck write raises (the driver reconnects).
     exclusive : bool
         Lock the port (flock) so that two drivers cannot share one robot.
+    low_latency : bool
+        Lower the FTDI latency timer of the Create cable to 1 ms where the OS allows
+        it (:func:`dhc_hardware.ftdi.set_low_latency`): stream frames and the stop
+        confirmation are not held up to 16 ms in the adapter.
+    sysfs_root : str
+        Where sysfs is.
 
     Returns
     -------
@@ -43,12 +51,15 @@ def serial_transport_factory(port, baud=115200, timeout=0.02, write_timeout=0.5,
         import serial  # imported here so that the protocol modules work without pyserial
 
         try:
-            return serial.Serial(port=port, baudrate=baud, bytesize=serial.EIGHTBITS,
-                                 parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_ONE,
-                                 timeout=timeout, write_timeout=write_timeout, xonxoff=False,
-                                 rtscts=False, dsrdtr=False, exclusive=exclusive)
+            ser = serial.Serial(port=port, baudrate=baud, bytesize=serial.EIGHTBITS,
+                                parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_ONE,
+                                timeout=timeout, write_timeout=write_timeout, xonxoff=False,
+                                rtscts=False, dsrdtr=False, exclusive=exclusive)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise TransportError(f"cannot open {port}: {exc}") from exc
+        if low_latency:
+            apply_low_latency(port, ser, sysfs_root)
+        return ser
 
     factory.port = port
     factory.baud = baud

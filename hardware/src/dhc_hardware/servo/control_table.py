@@ -45,6 +45,13 @@ MODE_CURRENT_BASED_POSITION = 5
 MODE_PWM = 16
 
 # Hardware Error Status (70) bits
+DRIVE_MODE_REVERSE = 0x01
+"""Drive Mode (10) bit 0: reverse mode, clockwise is the positive direction."""
+DRIVE_MODE_TIME_BASED = 0x04
+"""Drive Mode bit 2: time-based profile, Profile Velocity (112) is a duration in ms."""
+DRIVE_MODE_TORQUE_ON_BY_GOAL = 0x08
+"""Drive Mode bit 3 (firmware 46+): a goal write turns the torque on."""
+
 HW_ERROR_INPUT_VOLTAGE = 0x01
 HW_ERROR_OVERHEATING = 0x04
 HW_ERROR_MOTOR_ENCODER = 0x08
@@ -172,6 +179,8 @@ TABLE_SIZE = 147
 MODEL_NUMBER = BY_NAME["model_number"]
 FIRMWARE_VERSION = BY_NAME["firmware_version"]
 OPERATING_MODE = BY_NAME["operating_mode"]
+DRIVE_MODE = BY_NAME["drive_mode"]
+REALTIME_TICK = BY_NAME["realtime_tick"]
 HOMING_OFFSET = BY_NAME["homing_offset"]
 TORQUE_ENABLE = BY_NAME["torque_enable"]
 LED = BY_NAME["led"]

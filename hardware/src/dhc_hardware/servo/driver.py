@@ -6,6 +6,15 @@ The transport is any pyserial-``Serial``-like object (``read(n)``, ``write(b)``,
 opened the same way. Every request is one instruction / status exchange; a reply
 that does not arrive within ``timeout_s`` or arrives corrupted is retried
 ``retries`` more times.
+
+Matching replies to requests: Protocol 2.0 status packets do not say which request
+they answer, and a reply that missed its timeout still arrives later. Before every
+attempt the input buffer is discarded; a reply whose data size differs from the
+request's is stale and skipped; and after any timeout (a reply may still be in
+flight) the next transaction is preceded by a *resync*: a read of the control table
+from address 0 with a length no other request uses (71..102, a new one each time),
+and every status packet before its reply is discarded. The line keeps its order, so
+once the resync's reply is in, nothing older can follow.
 """
 import dataclasses
 import logging
@@ -68,16 +77,57 @@ class DriverStatus:
         Last value read from Hardware Error Status (70); 0 = none.
     alert : bool
         Alert bit of the last status packet.
+    stale_replies, resyncs : int
+        See the attributes' docs.
     """
 
     transactions: int = 0
     timeouts: int = 0
+    stale_replies: int = 0
+    """Status packets discarded as answers to earlier requests."""
+    resyncs: int = 0
+    """Resync reads after a timeout (see the module doc)."""
     crc_errors: int = 0
     device_crc_errors: int = 0
     retries: int = 0
     last_error_number: int = 0
     last_hardware_error: int = 0
     alert: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class HealthInfo:
+    """Torque Enable (64), Status Return Level (68) and Hardware Error Status (70)."""
+
+    torque_enabled: bool
+    status_return_level: int
+    hardware_error: int
+
+
+@dataclasses.dataclass(frozen=True)
+class EepromCheck:
+    """What :meth:`PanServoDriver.configure` found in the EEPROM and changed.
+
+    Attributes
+    ----------
+    drive_mode, homing_offset_counts, operating_mode : int
+        Values read.
+    changes : tuple of str
+        Human-readable ``"item: old -> new"`` for every EEPROM write made.
+    """
+
+    drive_mode: int
+    homing_offset_counts: int
+    operating_mode: int
+    changes: tuple = ()
+
+
+EEPROM_POLICIES = ("normalise", "refuse")
+RESYNC_LENGTHS = tuple(range(71, 103))
+"""Read lengths only resyncs use (address 0: model number .. hardware error status)."""
+_BAD_DRIVE_MODE_BITS = ct.DRIVE_MODE_REVERSE | ct.DRIVE_MODE_TIME_BASED
+_TICK_MODULO = 32768
+_TICK_TOLERANCE_MS = 100.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,11 +142,28 @@ class MotionState:
         Pan rate, rad/s.
     moving : bool
         A profile is in progress or the speed exceeds Moving Threshold.
+    tick_ms : int or None
+        Realtime Tick (120), ms modulo 32768; restarts at every power-up.
+    tick_jump : bool
+        The tick did not advance with the host clock since the previous read (a
+        reboot or brown-out is likely: check the torque).
     """
 
     position_rad: float
     velocity_rad_s: float
     moving: bool
+    tick_ms: int | None = None
+    tick_jump: bool = False
+
+
+def _describe_eeprom(drive_mode, homing_offset):
+    parts = [f"Drive Mode 0x{drive_mode:02X}"]
+    if drive_mode & ct.DRIVE_MODE_REVERSE:
+        parts.append("reverse direction: the pan would be mirrored")
+    if drive_mode & ct.DRIVE_MODE_TIME_BASED:
+        parts.append("time-based profile: Profile Velocity would be a duration")
+    parts.append(f"Homing Offset {homing_offset} counts")
+    return ", ".join(parts)
 
 
 class PanServoDriver:
@@ -116,10 +183,19 @@ class PanServoDriver:
         Accepted goal range, rad (default +-pi).
     zero_offset_counts : int
         Present-position count of pan angle 0 (see :mod:`.control_table`).
+    eeprom_policy : str
+        What :meth:`configure` does when Drive Mode (10) has the reverse or the
+        time-based-profile bit set, or Homing Offset (20) is not 0 (left by the
+        vendor's tool: the pan would be mirrored, the speed limit a duration, the zero
+        shifted): ``"normalise"`` (default) clears / zeroes them (an EEPROM write,
+        logged), ``"refuse"`` raises :class:`~dhc_hardware.errors.HardwareConfigError`.
+    clock : callable
+        Monotonic clock (s) for the Realtime Tick check.
     """
 
     def __init__(self, transport, servo_id=1, timeout_s=0.05, retries=3, min_angle_rad=-math.pi,
-                 max_angle_rad=math.pi, zero_offset_counts=ct.DEFAULT_ZERO_OFFSET_COUNTS):
+                 max_angle_rad=math.pi, zero_offset_counts=ct.DEFAULT_ZERO_OFFSET_COUNTS,
+                 eeprom_policy="normalise", clock=time.monotonic):
         if not (isinstance(servo_id, int) and 0 <= servo_id <= p.MAX_DEVICE_ID):
             raise HardwareConfigError(f"servo_id={servo_id!r} not an int in 0..252")
         if not (math.isfinite(timeout_s) and timeout_s > 0):
@@ -132,6 +208,8 @@ class PanServoDriver:
                 f"min_angle_rad={min_angle_rad}, max_angle_rad={max_angle_rad}: need finite min < max")
         if not isinstance(zero_offset_counts, int):
             raise HardwareConfigError(f"zero_offset_counts={zero_offset_counts!r} must be an int")
+        if eeprom_policy not in EEPROM_POLICIES:
+            raise HardwareConfigError(f"eeprom_policy={eeprom_policy!r} not one of {EEPROM_POLICIES}")
         for name, angle in (("min_angle_rad", min_angle_rad), ("max_angle_rad", max_angle_rad)):
             if abs(ct.radians_to_counts(angle, zero_offset_counts)) > ct.EXTENDED_POSITION_LIMIT:
                 raise HardwareConfigError(f"{name}={angle} outside the extended position range")
@@ -149,13 +227,22 @@ class PanServoDriver:
         self._status = DriverStatus()
         self._goal = None
         self._check_alert = True
+        self._policy = eeprom_policy
+        self._clock = clock
+        self._outstanding = False  # a reply to an earlier request may still be in flight
+        self._resync_index = 0
+        self._tick_ref = None     # (tick ms, host time s) of the last motion read
+        self.eeprom = None        # EepromCheck of the last configure()
+        self.configured_profile_velocity = None
 
     # ------------------------------------------------------------------ transactions
     def _count(self, **changes):
         self._status = dataclasses.replace(self._status, **changes)
 
-    def _await_status(self, deadline):
-        """Read until a status packet from our id; ProtocolError if a corrupt one came."""
+    def _await_status(self, deadline, expect_params=None):
+        """Read until a status packet from our id that can answer the request (an error
+        reply, or ``expect_params`` data bytes); ProtocolError if a corrupt one came.
+        Replies of another size are stale answers to earlier requests: skipped."""
         corrupt = None
         while True:
             try:
@@ -164,10 +251,17 @@ class PanServoDriver:
                 corrupt = exc
                 continue
             if packet is not None:
-                if packet.packet_id == self._id:
-                    return packet
-                logger.debug("ignoring status from id %d", packet.packet_id)
-                continue
+                if packet.packet_id != self._id:
+                    logger.debug("ignoring status from id %d", packet.packet_id)
+                    continue
+                if expect_params is not None and packet.error_number == 0 \
+                        and len(packet.params) != expect_params:
+                    self._count(stale_replies=self._status.stale_replies + 1)
+                    self._outstanding = True  # more may follow: resync before the next one
+                    logger.debug("stale status (%d data bytes, expected %d) skipped",
+                                 len(packet.params), expect_params)
+                    continue
+                return packet
             if corrupt is not None:
                 raise corrupt
             if time.monotonic() >= deadline:
@@ -192,6 +286,9 @@ class PanServoDriver:
             for attempt in range(1 + self._retries):
                 if attempt:
                     self._count(retries=self._status.retries + 1)
+                if self._outstanding and not self._resync():
+                    failure = None  # counted as this attempt's timeout
+                    continue
                 try:
                     self._transport.reset_input_buffer()
                     self._parser.reset()
@@ -200,11 +297,7 @@ class PanServoDriver:
                     raise TransportError(f"servo transport write failed: {exc}") from exc
                 deadline = time.monotonic() + self._timeout_s
                 try:
-                    status = self._await_status(deadline)
-                    if status is not None and expect_params is not None \
-                            and status.error_number == 0 and len(status.params) != expect_params:
-                        raise p.ProtocolError(
-                            f"{what}: {len(status.params)} data bytes, expected {expect_params}")
+                    status = self._await_status(deadline, expect_params)
                 except p.ProtocolError as exc:
                     self._count(crc_errors=self._status.crc_errors + 1)
                     failure = exc
@@ -212,6 +305,7 @@ class PanServoDriver:
                     continue
                 if status is None:
                     self._count(timeouts=self._status.timeouts + 1)
+                    self._outstanding = True  # its reply may still come
                     failure = None
                     logger.warning("%s: no reply within %.3f s (attempt %d)", what,
                                    self._timeout_s, attempt + 1)
@@ -232,6 +326,35 @@ class PanServoDriver:
                 raise ProtocolError(f"{what}: corrupted replies after {attempts} attempts: {failure}")
             raise DeviceTimeoutError(
                 f"{what}: servo {self._id} did not answer in {self._timeout_s} s, {attempts} attempts")
+
+    def _resync(self):
+        """One resync read (module doc): True once no reply to an earlier request can
+        still be on its way; False if it was not answered (the attempt is lost)."""
+        length = RESYNC_LENGTHS[self._resync_index % len(RESYNC_LENGTHS)]
+        self._resync_index += 1
+        self._count(resyncs=self._status.resyncs + 1)
+        try:
+            self._transport.reset_input_buffer()
+            self._parser.reset()
+            self._transport.write(p.build_read(self._id, 0, length))
+        except PORT_ERRORS as exc:
+            raise TransportError(f"servo transport write failed: {exc}") from exc
+        deadline = time.monotonic() + self._timeout_s
+        while True:
+            try:
+                status = self._await_status(deadline, expect_params=length)
+            except p.ProtocolError:
+                self._count(crc_errors=self._status.crc_errors + 1)
+                continue  # a damaged packet: keep listening until the deadline
+            break
+        if status is None:
+            self._count(timeouts=self._status.timeouts + 1)
+            return False
+        if status.error_number == p.ErrorNumber.CRC:
+            self._count(device_crc_errors=self._status.device_crc_errors + 1)
+            return False
+        self._outstanding = False  # an answer to this very read: the line is clean
+        return True
 
     def _refresh_hardware_error(self):
         self._check_alert = False  # the read below carries the alert bit too
@@ -290,27 +413,86 @@ class PanServoDriver:
         return PingInfo(status.params[0] | status.params[1] << 8, status.params[2])
 
     def configure(self, profile_velocity_rad_s=None):
-        """Ping, torque off, operating mode 4 (extended position), torque on.
+        """Ping, check the EEPROM, extended position mode (4), profile, torque on.
+
+        The EEPROM block 10..23 is read in one request: Operating Mode (11) must be 4;
+        Drive Mode (10) must have the reverse (bit 0) and time-based-profile (bit 2)
+        bits clear and Homing Offset (20) must be 0, else ``eeprom_policy`` applies
+        (normalise: written, logged; refuse: HardwareConfigError naming the values).
+        The torque is switched off only when an EEPROM write is needed (the EEPROM is
+        locked while it is on), so re-configuring a running servo does not let go of
+        the rig. The result is in :attr:`eeprom`.
 
         Parameters
         ----------
         profile_velocity_rad_s : float, optional
             Speed limit of the motion profile, rad/s (0 = the servo's maximum).
-            Written after the mode (a mode change resets it to 0).
+            Written after the mode (a mode change resets it to 0). Kept for
+            :meth:`reapply`.
 
         Returns
         -------
         PingInfo
         """
         info = self.ping()
-        self.set_torque(False)
-        if self.read_item(ct.OPERATING_MODE) != ct.MODE_EXTENDED_POSITION:
-            self.write_item(ct.OPERATING_MODE, ct.MODE_EXTENDED_POSITION)  # EEPROM: only if needed
+        start = ct.DRIVE_MODE.address
+        block = self.read(start, ct.HOMING_OFFSET.address + ct.HOMING_OFFSET.size - start)
+
+        def value(item):
+            return item.decode(block[item.address - start:item.address - start + item.size])
+
+        drive, mode, offset = value(ct.DRIVE_MODE), value(ct.OPERATING_MODE), value(ct.HOMING_OFFSET)
+        writes = []
+        if drive & _BAD_DRIVE_MODE_BITS:
+            writes.append((ct.DRIVE_MODE, drive, drive & ~_BAD_DRIVE_MODE_BITS))
+        if offset != 0:
+            writes.append((ct.HOMING_OFFSET, offset, 0))
+        if writes and self._policy == "refuse":
+            raise HardwareConfigError(
+                f"servo {self._id} EEPROM differs from what dhc expects: "
+                f"{_describe_eeprom(drive, offset)}; clear Drive Mode bits 0 (reverse) and 2 "
+                f"(time-based profile) and set Homing Offset to 0 with DYNAMIXEL Wizard, or "
+                f"use eeprom_policy='normalise'")
+        if mode != ct.MODE_EXTENDED_POSITION:
+            writes.append((ct.OPERATING_MODE, mode, ct.MODE_EXTENDED_POSITION))
+        if writes:
+            self.set_torque(False)  # EEPROM writes need the torque off
+            for item, old, new in writes:
+                self.write_item(item, new)
+                if item is not ct.OPERATING_MODE:
+                    logger.warning("servo %d: %s %d -> %d (%s; eeprom_policy=normalise)",
+                                   self._id, item.name, old, new, _describe_eeprom(drive, offset))
+        self.eeprom = EepromCheck(drive, offset, mode,
+                                  tuple(f"{it.name}: {old} -> {new}" for it, old, new in writes))
         if profile_velocity_rad_s is not None:
             self.set_profile_velocity(profile_velocity_rad_s)
+        self.configured_profile_velocity = profile_velocity_rad_s
         self.set_torque(True)
         logger.info("servo %d (model %d, fw %d) configured: extended position mode",
                     self._id, info.model_number, info.firmware_version)
+        return info
+
+    def reapply(self):
+        """Configure again (same profile velocity) and re-send the last goal: after a
+        reboot, a brown-out or a reconnect. Returns :class:`PingInfo`."""
+        goal = self._goal
+        info = self.configure(self.configured_profile_velocity)
+        if goal is not None:
+            self.set_goal(goal)
+        return info
+
+    def check_health(self):
+        """Read Torque Enable, Status Return Level and Hardware Error Status (one read).
+
+        A servo that was configured and now reports the torque off without a hardware
+        error has rebooted (brown-out): RAM is back to its defaults and goals are
+        ignored until :meth:`reapply`. Returns :class:`HealthInfo`.
+        """
+        start = ct.TORQUE_ENABLE.address
+        block = self.read(start, ct.HARDWARE_ERROR_STATUS.address + 1 - start)
+        info = HealthInfo(bool(block[0]), block[ct.STATUS_RETURN_LEVEL.address - start],
+                          block[ct.HARDWARE_ERROR_STATUS.address - start])
+        self._count(last_hardware_error=info.hardware_error)
         return info
 
     def set_torque(self, enabled):
@@ -343,6 +525,13 @@ class PanServoDriver:
         HardwareConfigError
             NaN, infinite or out-of-range goal (nothing is sent).
         """
+        angle_rad = self.validate_goal(angle_rad)
+        self.write_item(ct.GOAL_POSITION, ct.radians_to_counts(angle_rad, self._zero))
+        self._goal = angle_rad
+
+    def validate_goal(self, angle_rad):
+        """The goal as a float (rad), or HardwareConfigError if NaN, infinite or out of
+        [min_angle_rad, max_angle_rad]. Talks to no servo."""
         try:
             angle_rad = float(angle_rad)
         except (TypeError, ValueError) as exc:
@@ -352,8 +541,7 @@ class PanServoDriver:
         if not self._min <= angle_rad <= self._max:
             raise HardwareConfigError(
                 f"goal angle_rad={angle_rad:.6f} outside [{self._min:.6f}, {self._max:.6f}]")
-        self.write_item(ct.GOAL_POSITION, ct.radians_to_counts(angle_rad, self._zero))
-        self._goal = angle_rad
+        return angle_rad
 
     def goal(self):
         """float or None: last goal sent by :meth:`set_goal`, rad."""
@@ -372,15 +560,28 @@ class PanServoDriver:
         return bool(self.read_item(ct.MOVING))
 
     def motion_state(self):
-        """MotionState: position, velocity and moving flag from one 14-byte read at 122."""
-        start = ct.MOVING.address
+        """MotionState: Realtime Tick, moving flag, velocity and position in one 16-byte
+        read at 120. ``tick_jump`` is set when the tick did not advance like the host
+        clock since the previous call (more than 100 ms or 5 % apart): the servo has
+        probably restarted."""
+        start = ct.REALTIME_TICK.address
         block = self.read(start, ct.PRESENT_POSITION.address + ct.PRESENT_POSITION.size - start)
+        now = self._clock()
 
         def item(it):
             return it.decode(block[it.address - start:it.address - start + it.size])
 
+        tick = item(ct.REALTIME_TICK)
+        jump = False
+        if self._tick_ref is not None:
+            elapsed_ms = (now - self._tick_ref[1]) * 1e3
+            expected = (self._tick_ref[0] + elapsed_ms) % _TICK_MODULO
+            diff = (tick - expected + _TICK_MODULO / 2) % _TICK_MODULO - _TICK_MODULO / 2
+            jump = abs(diff) > max(_TICK_TOLERANCE_MS, 0.05 * elapsed_ms)
+        self._tick_ref = (tick, now)
         return MotionState(ct.counts_to_radians(item(ct.PRESENT_POSITION), self._zero),
-                           ct.velocity_units_to_rad_s(item(ct.PRESENT_VELOCITY)), bool(item(ct.MOVING)))
+                           ct.velocity_units_to_rad_s(item(ct.PRESENT_VELOCITY)), bool(item(ct.MOVING)),
+                           tick, jump)
 
     def wait_until_reached(self, tolerance_rad=ct.RAD_PER_COUNT, timeout_s=5.0, poll_interval_s=0.01):
         """Poll until the servo has stopped within ``tolerance_rad`` of the last goal.
@@ -438,7 +639,13 @@ class PanServoDriver:
         finally:
             self._check_alert = True
         self._goal = None
+        self._tick_ref = None  # the tick restarts
         self._count(last_hardware_error=0, alert=False)
+
+    @property
+    def transport(self):
+        """The transport given to the constructor."""
+        return self._transport
 
     def status(self):
         """DriverStatus: snapshot of the communication counters."""

@@ -23,6 +23,8 @@ create_driver:
   auto_resume_safe: false
   # with auto_resume_safe: time the hazards must stay clear [s]
   auto_resume_delay_s: 1.0
+  # create1 only: read the angle packet once per this period (each read drops the fraction of a degree) and predict the heading in between from the requested wheel speeds; 0 = angle in every 15 ms frame [s]
+  angle_read_period_s: 1.0
   # odom publish rate [Hz]
   odom_rate_hz: 50.0
   # frame id of odom (REP 105); namespaced robots use a prefix

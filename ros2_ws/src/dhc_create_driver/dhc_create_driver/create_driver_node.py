@@ -35,6 +35,9 @@ PARAMETERS = {
                                 "the hazard has cleared; off: call resume_safe (a Create 2 left in Passive "
                                 "sleeps after 5 minutes)"),
     "auto_resume_delay_s": (1.0, "with auto_resume_safe: time the hazards must stay clear [s]"),
+    "angle_read_period_s": (1.0, "create1 only: read the angle packet once per this period (each read "
+                                 "drops the fraction of a degree) and predict the heading in between from "
+                                 "the requested wheel speeds; 0 = angle in every 15 ms frame [s]"),
     "odom_rate_hz": (50.0, "odom publish rate [Hz]"),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),

@@ -14,7 +14,10 @@
   it was at their image stamp);
 * fault injection for tests: ``/fake_world/fault`` (std_msgs/String
   ``"<robot> <fault> <value>"`` with fault in wheel_drop, cliff, bump, garbage, stall,
-  unplug, replug).
+  unplug, replug, cut (value ``OPCODE/BYTES``: the link dies after that many bytes of the
+  next such command and comes back 0.5 s later) for the Create, and servo_brown_out
+  (value: boot time s), servo_unplug, servo_replug, servo_late (value: probability; the
+  late replies come 0.1 s late) for the pan servo).
 """
 import json
 import math
@@ -156,8 +159,13 @@ class FakeWorld(Node):
             self.get_logger().warning(f"fault {msg.data!r} ignored: expected '<robot> <fault> <value>'")
             return
         robot, fault, value = parts
-        sim = self.creates[robot]
+        sim, servo = self.creates[robot], self.servos[robot]
         on = value.lower() in ("1", "true", "on")
+
+        def cut():
+            opcode, keep = (int(v) for v in value.split("/"))
+            sim.cut_link(keep, opcode=opcode, replug_after_s=0.5)
+
         actions = {
             "wheel_drop": lambda: sim.set_wheel_drop(on),
             "cliff": lambda: sim.set_cliff(on),
@@ -166,11 +174,20 @@ class FakeWorld(Node):
             "stall": lambda: sim.stall_stream(on),
             "unplug": sim.unplug,
             "replug": sim.replug,
+            "cut": cut,
+            "servo_brown_out": lambda: servo.brown_out(float(value)),
+            "servo_unplug": servo.unplug,
+            "servo_replug": servo.replug,
+            "servo_late": lambda: servo.set_late_replies(float(value), 0.1),
         }
         if fault not in actions:
             self.get_logger().warning(f"unknown fault {fault!r}; one of {sorted(actions)}")
             return
-        actions[fault]()
+        try:
+            actions[fault]()
+        except (ValueError, TypeError) as exc:  # a malformed value: logged, the world goes on
+            self.get_logger().warning(f"fault {msg.data!r} ignored: {exc}")
+            return
         self.get_logger().warning(f"injected fault: {robot} {fault} {value}")
 
     def on_process_exit(self):

@@ -3,8 +3,8 @@
 servo_driver:
   # true: 'port' is the fake world's servo pty link
   use_fake_hardware: false
-  # serial device of the Dynamixel bus (U2D2)
-  port: /dev/ttyUSB1
+  # serial device of the Dynamixel bus (U2D2); /dev/dhc_servo is the link made by the shipped udev rules (udev/99-dhc-serial.rules)
+  port: /dev/dhc_servo
   # bus baud rate [bit/s]
   baud: 57600
   # Dynamixel id of the pan servo
@@ -25,7 +25,11 @@ servo_driver:
   publish_rate_hz: 20.0
   # joint name in joint_states
   joint_name: pan_joint
-  # retry period while the bus cannot be opened [s]
+  # retry period while the bus cannot be opened or was lost [s]
   reconnect_period_s: 1.0
+  # period of the torque / hardware-error read that detects a servo reboot or brown-out (also detected from the realtime tick) [s]
+  health_check_period_s: 0.5
+  # Drive Mode reverse / time-based bits or a Homing Offset found at configure: normalise (write them back, logged) or refuse (fail)
+  eeprom_policy: normalise
   # configure and activate at start
   autostart: true

@@ -2,8 +2,9 @@
 
 Subscribes ``pan/command`` (std_msgs/Float64, rad, 0 = robot forward, counter-clockwise
 positive); publishes ``joint_states`` (sensor_msgs/JointState) and ``diagnostics``.
-All hardware access goes through :mod:`dhc_hardware` (factory + PanServoDriver); this
-node only maps topics and parameters to calls.
+All hardware access goes through :mod:`dhc_hardware` (factory + PanServoSupervisor, which
+re-applies the configuration after a servo reboot / brown-out and reopens the port after
+the adapter was unplugged); this node only maps topics and parameters to calls.
 """
 import math
 import threading
@@ -17,7 +18,8 @@ from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifec
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: 'port' is the fake world's servo pty link"),
-    "port": ("/dev/ttyUSB1", "serial device of the Dynamixel bus (U2D2)"),
+    "port": ("/dev/dhc_servo", "serial device of the Dynamixel bus (U2D2); /dev/dhc_servo is the link "
+                               "made by the shipped udev rules (udev/99-dhc-serial.rules)"),
     "baud": (57600, "bus baud rate [bit/s]"),
     "servo_id": (1, "Dynamixel id of the pan servo"),
     "timeout_s": (0.05, "reply timeout per transaction [s]"),
@@ -28,13 +30,17 @@ PARAMETERS = {
     "profile_velocity_rad_s": (3.0, "pan speed limit of the motion profile [rad/s], 0 = servo maximum"),
     "publish_rate_hz": (20.0, "joint_states rate [Hz]"),
     "joint_name": ("pan_joint", "joint name in joint_states"),
-    "reconnect_period_s": (1.0, "retry period while the bus cannot be opened [s]"),
+    "reconnect_period_s": (1.0, "retry period while the bus cannot be opened or was lost [s]"),
+    "health_check_period_s": (0.5, "period of the torque / hardware-error read that detects a servo "
+                                   "reboot or brown-out (also detected from the realtime tick) [s]"),
+    "eeprom_policy": ("normalise", "Drive Mode reverse / time-based bits or a Homing Offset found at "
+                                   "configure: normalise (write them back, logged) or refuse (fail)"),
     "autostart": (True, "configure and activate at start"),
 }
 
 
 class ServoDriverNode(LifecycleNode):
-    """Lifecycle wrapper of :class:`dhc_hardware.servo.PanServoDriver`."""
+    """Lifecycle wrapper of :class:`dhc_hardware.servo.PanServoSupervisor`."""
 
     def __init__(self):
         super().__init__("servo_driver")
@@ -64,11 +70,11 @@ class ServoDriverNode(LifecycleNode):
     # lifecycle ------------------------------------------------------------------------
     def on_configure(self, state):
         from dhc_hardware.errors import HardwareError
-        from dhc_hardware.factory import open_servo_driver
+        from dhc_hardware.factory import open_servo_supervisor
         try:
             with self._io:
-                self.driver = open_servo_driver(self.p)
-                self.driver.configure(profile_velocity_rad_s=self.p["profile_velocity_rad_s"])
+                self.driver = open_servo_supervisor(self.p)
+                self.driver.connect()
         except (HardwareError, OSError) as exc:
             self.get_logger().warning(f"cannot configure the servo: {exc}",
                                       throttle_duration_sec=10.0)
@@ -123,7 +129,10 @@ class ServoDriverNode(LifecycleNode):
                     self.get_logger().warning("pan command while the servo is not configured; dropped",
                                               throttle_duration_sec=5.0)
                     return
-                self.driver.set_goal(goal)
+                if not self.driver.set_goal(goal):
+                    self.get_logger().warning(f"pan goal {goal:.3f} rad kept, not sent now: "
+                                              f"{self.driver.status().last_error}",
+                                              throttle_duration_sec=2.0)
         except HardwareConfigError as exc:
             self.rejected += 1
             self.get_logger().warning(f"pan goal {goal!r} rejected: {exc}")
@@ -139,8 +148,13 @@ class ServoDriverNode(LifecycleNode):
             with self._io:
                 if self.driver is None:
                     return
-                pos = self.driver.present_position()
-                vel = self.driver.present_velocity()
+                state = self.driver.poll()   # also: reboot detection, reconnection
+                if state is None:
+                    self.errors += 1
+                    self.get_logger().warning(f"servo: {self.driver.status().state}: "
+                                              f"{self.driver.status().last_error}",
+                                              throttle_duration_sec=2.0)
+                    return
         except (HardwareError, OSError) as exc:
             self.errors += 1
             self.get_logger().warning(f"servo read failed: {exc}", throttle_duration_sec=2.0)
@@ -148,8 +162,8 @@ class ServoDriverNode(LifecycleNode):
         js = JointState()
         js.header.stamp = self.get_clock().now().to_msg()
         js.name = [self.p["joint_name"]]
-        js.position = [float(pos)]
-        js.velocity = [float(vel)]
+        js.position = [float(state.position_rad)]
+        js.velocity = [float(state.velocity_rad_s)]
         self.js_pub.publish(js)
 
     def _publish_diagnostics(self):
@@ -160,11 +174,18 @@ class ServoDriverNode(LifecycleNode):
         with self._io:
             st = self.driver.status() if self.driver is not None else None
         if st is None:
-            level, message, values = DiagnosticStatus.ERROR, "not connected", {}
+            level, message, values = DiagnosticStatus.ERROR, "not configured", {}
         else:
-            values = {k: getattr(st, k) for k in st.__dataclass_fields__}
-            level = DiagnosticStatus.OK if not getattr(st, "last_hardware_error", 0) else DiagnosticStatus.WARN
-            message = "ok" if level == DiagnosticStatus.OK else "hardware error reported"
+            values = {k: getattr(st, k) for k in ("connected", "state", "reboots_detected", "reconnects",
+                                                  "last_reboot_recovery_s", "last_reconnect_s",
+                                                  "hardware_error", "last_error")}
+            if st.driver is not None:
+                values.update({k: getattr(st.driver, k) for k in st.driver.__dataclass_fields__})
+            if st.latency is not None:
+                values["ftdi_latency"] = st.latency.message
+            level = {"ok": DiagnosticStatus.OK, "not answering": DiagnosticStatus.WARN}.get(
+                st.state, DiagnosticStatus.ERROR)
+            message = st.state
         values.update({"rejected_goals": self.rejected, "errors": self.errors})
         arr.status = [diagnostics_status(f"{self.get_name()}: pan servo", self.p["port"], level, message, values)]
         self.diag_pub.publish(arr)
