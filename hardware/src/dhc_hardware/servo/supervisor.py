@@ -9,8 +9,8 @@ publishing timer and :meth:`set_goal` for every command:
 * **reboot / brown-out**: the servo comes back with its RAM at the defaults and the
   torque off, and silently ignores goals. Detected by a Realtime Tick that does not
   advance with the host clock (every poll reads it with the motion state), after a
-  poll that timed out (the servo was booting), and by a Torque Enable / Hardware
-  Error read every ``health_check_period_s``; then the configuration is applied again
+  poll that needed a retry or timed out (the servo was booting), and by a Torque
+  Enable / Hardware Error read every ``health_check_period_s``; then the configuration is applied again
   and the last goal re-sent (:meth:`PanServoDriver.reapply`). A torque switched off by
   a hardware-error shutdown (overload, overheating...) is reported, not re-enabled:
   that needs a reboot by someone who looked at the rig.
@@ -190,9 +190,13 @@ class PanServoSupervisor:
                 return None
         driver = self.driver
         try:
+            timeouts = driver.status().timeouts
             state = driver.motion_state()
-            if state.tick_jump or self._suspect or now - self._last_health >= self._health_period:
-                self._check(driver, now, "realtime tick jumped" if state.tick_jump else None)
+            silent = driver.status().timeouts > timeouts  # answered only after a retry
+            if state.tick_jump or silent or self._suspect \
+                    or now - self._last_health >= self._health_period:
+                self._check(driver, now, "realtime tick jumped" if state.tick_jump
+                            else "the servo was silent" if silent else None)
             return state
         except TransportError as exc:
             self._drop(f"port lost: {exc}")
