@@ -44,8 +44,8 @@ RUN chmod +x /usr/local/bin/dhc-entrypoint
 ENV DHC_ROOT=/opt/dhc \
     DHC_RUN_DIR=/var/lib/dhc/run \
     DHC_USE_FAKE_HARDWARE=false \
-    DHC_CREATE_PORT=/dev/ttyUSB0 \
-    DHC_SERVO_PORT=/dev/ttyUSB1 \
+    DHC_CREATE_PORT=/dev/dhc_create \
+    DHC_SERVO_PORT=/dev/dhc_servo \
     RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 VOLUME ["/var/lib/dhc"]
 ENTRYPOINT ["/usr/local/bin/dhc-entrypoint"]

@@ -108,3 +108,61 @@ def test_servo_node_reaches_goal_and_rejects_nan(ros, tmp_path):
     finally:
         proc.stop()
         sim.stop()
+
+
+def test_link_cut_mid_command_ends_with_the_robot_stopped(create_setup, ros):
+    """The cable dies in the middle of a Drive Direct while the robot drives at
+    (-500, 200) mm/s; the half-received command waits in the robot's OI. After the
+    reconnect the robot must be stopped and the driver in Safe with the stop confirmed."""
+    sim, proc, state, drive = create_setup
+    drive(-0.15, -2.98, 0.3)  # max_speed_mps 0.3: wheels (L, R) = (200, -500) mm/s
+    assert sim.requested_wheel_speeds_mm_s() == (200, -500)
+    sim.cut_link(3, opcode=145, replug_after_s=0.3)
+    end = time.monotonic() + 2.0
+    while sim.is_plugged and time.monotonic() < end:
+        drive(-0.15, -2.98, 0.05)
+    assert not sim.is_plugged and len(sim.pending_command()) == 3
+    n = len(state["hazards"])
+    assert spin_until(ros, lambda: len(state["hazards"]) > n and sim.pending_command() == b""
+                      and state["hazards"][-1].oi_mode == 2 and state["hazards"][-1].stop_reason == "", 10), \
+        proc.log()
+    spin_until(ros, lambda: False, 0.5)       # nobody commands: the robot must stay stopped
+    assert sim.wheel_speeds_mm_s() == (0.0, 0.0) and sim.requested_wheel_speeds_mm_s() == (0, 0)
+    drive(0.2, 0.0, 0.3)
+    assert sim.requested_wheel_speeds_mm_s() == (200, 200)
+    assert proc.alive()
+
+
+def test_servo_node_recovers_from_brown_out_and_adapter_replug(ros, tmp_path):
+    from dhc_hardware.servo import control_table as ct
+    from dhc_hardware.servo.simulator import ServoSimulator
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    sim = ServoSimulator(link_path=str(tmp_path / "servo"))
+    sim.start()
+    proc = NodeProcess("dhc_servo_driver", "servo_driver", "/r1",
+                       {"port": str(tmp_path / "servo"), "reconnect_period_s": 0.3}, tmp_path)
+    try:
+        js = []
+        ros.create_subscription(JointState, "/r1/joint_states", js.append, 10)
+        pub = ros.create_publisher(Float64, "/r1/pan/command", 10)
+        assert spin_until(ros, lambda: len(js) > 0, 20), proc.log()
+        pub.publish(Float64(data=0.9))
+        assert spin_until(ros, lambda: abs(sim.angle() - 0.9) < 0.002, 10), proc.log()
+        sim.brown_out(boot_time_s=0.1)                  # torque off, RAM reset: goals ignored
+        assert spin_until(ros, lambda: sim.register("torque_enable") == 1
+                          and sim.register("goal_position") == ct.radians_to_counts(0.9), 5), proc.log()
+        pub.publish(Float64(data=-0.5))
+        assert spin_until(ros, lambda: abs(sim.angle() + 0.5) < 0.002, 10), proc.log()
+        assert "rebooted or browned out" in proc.log()
+        sim.unplug()
+        spin_until(ros, lambda: False, 1.0)
+        pub.publish(Float64(data=0.2))                  # kept while the bus is gone
+        sim.replug()
+        n = len(js)
+        assert spin_until(ros, lambda: len(js) > n + 5 and abs(sim.angle() - 0.2) < 0.002, 10), proc.log()
+        assert abs(js[-1].position[0] - 0.2) < 0.002
+        assert proc.alive() and "reconnected" in proc.log()
+    finally:
+        proc.stop()
+        sim.stop()
