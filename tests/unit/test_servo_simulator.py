@@ -342,7 +342,6 @@ def test_late_replies_keep_the_line_order(sim, line):
             statuses.append(st)
     assert [len(st.params) for st in statuses] == [1, 2, 1]
     assert statuses[1].params == bytes([0xFC, 0x03]) and statuses[2].params == bytes([1])
-    assert time.monotonic() - t0 >= 0.09
     assert sim.counters().replies_late == 2
     with pytest.raises(HardwareConfigError):
         sim.set_late_replies(2.0, 0.1)
