@@ -327,24 +327,38 @@ def test_brown_out_resets_ram_restarts_the_tick_and_is_silent_while_booting(tmp_
         assert simulator.register("present_position") == 2048
 
 
-def test_late_replies_keep_the_line_order(sim, line):
+def _wait_packets(simulator, n, timeout_s=2.0):
+    end = time.monotonic() + timeout_s
+    while simulator.counters().packets_received < n and time.monotonic() < end:
+        time.sleep(0.002)
+    assert simulator.counters().packets_received >= n
+
+
+def test_late_replies_keep_the_line_order(tmp_path):
     """A delayed reply holds back the ones after it (one line, one FIFO): the client sees
-    the late answer first, as the driver's resync assumes."""
-    sim.set_late_replies(1.0, delay_s=0.1)
-    line.write(p.build_read(1, ct.MOVING.address, 1) + p.build_read(1, 0, 2))
-    sim.set_late_replies(0.0, 0.0)
-    line.write(p.build_read(1, 7, 1))  # answered at once, but queued behind the late two
-    parser, statuses = p.StatusParser(), []
-    t0 = time.monotonic()
-    while len(statuses) < 3 and time.monotonic() - t0 < 1.0:
-        parser.feed(line.read(64))
-        while (st := parser.next_packet()) is not None:
-            statuses.append(st)
-    assert [len(st.params) for st in statuses] == [1, 2, 1]
-    assert statuses[1].params == bytes([0xFC, 0x03]) and statuses[2].params == bytes([1])
-    assert sim.counters().replies_late == 2
-    with pytest.raises(HardwareConfigError):
-        sim.set_late_replies(2.0, 0.1)
+    the late answers first, as the driver's resync assumes."""
+    clock = FakeClock()
+    with ServoSimulator(link_path=tmp_path / "dxl", clock=clock) as sim, \
+            serial.Serial(sim.port, 57600, timeout=0.01) as line:
+        sim.set_late_replies(1.0, delay_s=0.1)
+        line.write(p.build_read(1, ct.MOVING.address, 1) + p.build_read(1, 0, 2))
+        _wait_packets(sim, 2)
+        sim.set_late_replies(0.0, 0.0)
+        line.write(p.build_read(1, 7, 1))  # answered at once, but queued behind the late two
+        _wait_packets(sim, 3)
+        assert line.read(64) == b""        # nothing before the late replies are due
+        clock.now += 0.1
+        parser, statuses = p.StatusParser(), []
+        end = time.monotonic() + 2.0
+        while len(statuses) < 3 and time.monotonic() < end:
+            parser.feed(line.read(64))
+            while (st := parser.next_packet()) is not None:
+                statuses.append(st)
+        assert [len(st.params) for st in statuses] == [1, 2, 1]
+        assert statuses[1].params == bytes([0xFC, 0x03]) and statuses[2].params == bytes([1])
+        assert sim.counters().replies_late == 2
+        with pytest.raises(HardwareConfigError):
+            sim.set_late_replies(2.0, 0.1)
 
 
 def test_unplug_keeps_the_servo_state_and_replug_makes_a_new_pty(tmp_path):
