@@ -63,7 +63,8 @@ def check_estimates(s):
 @pytest.mark.parametrize("robots,balls,w,h,clusters,seed,world_seed", CASES)
 def test_random_layout_mission(ros_domain, tmp_path, robots, balls, w, h, clusters, seed, world_seed):
     team = make_layout(tmp_path, robots, balls, w, h, clusters, seed, world_seed)
-    proc, s = run(team, tmp_path / "run")
+    # the bound scales with the team: every robot's ~7 nodes share the machine's 2 cores
+    proc, s = run(team, tmp_path / "run", time_limit=300 if robots < 4 else 480)
     assert proc.returncode == 0, (s.get("reason"), proc.stdout[-3000:], proc.stderr[-3000:])
     assert s["completed"] is True and s["reason"] == ""
     assert len(s["clusters"]) == clusters

@@ -139,3 +139,56 @@ def test_distance_counter_ignores_noise_of_a_standing_robot_and_sums_motion():
     for _ in range(1000):
         odo.update([1.0 + rng.normal(0, 0.001), rng.normal(0, 0.001)], moving=False)
     assert abs(odo.distance - 1.0) < 0.01
+
+
+def test_pose_predictor_integrates_the_commands_sent_since_the_stamp():
+    from dhc_navigation.controller import PosePredictor
+    pred = PosePredictor(max_age_s=1.0)
+    assert pred.predict(0.0) is None
+    pred.command(9.0, 0.0, 0.0)
+    pred.measured(10.0, (1.0, 2.0, 0.0))
+    assert pred.predict(10.0) == (1.0, 2.0, 0.0)
+    pred.command(10.1, 0.2, 0.0)                       # drive straight from t = 10.1
+    x, y, th = pred.predict(10.6)
+    assert (x, y, th) == pytest.approx((1.0 + 0.2 * 0.5, 2.0, 0.0))
+    pred.command(10.6, 0.0, 1.0)                       # then turn in place at 1 rad/s
+    x, y, th = pred.predict(10.9)
+    assert (x, y, th) == pytest.approx((1.1, 2.0, 0.3))
+    pred.command(10.9, 0.1, 0.5)                       # an arc: radius 0.2 m
+    x, y, th = pred.predict(11.0)
+    r, a0, a1 = 0.2, 0.3, 0.35
+    assert (x, y, th) == pytest.approx((1.1 + r * (math.sin(a1) - math.sin(a0)),
+                                        2.0 - r * (math.cos(a1) - math.cos(a0)), a1))
+    assert pred.predict(10.99) is not None and pred.predict(11.2) is None      # older than 1 s
+    pred.measured(9.5, (5.0, 5.0, 0.0))                # an older pose arriving late is ignored
+    assert pred.age(11.0) == pytest.approx(1.0)
+
+
+def test_latency_compensated_control_converges_where_the_delayed_loop_oscillates():
+    """Heading loop with 1 s of mocap delay (a loaded machine): closed on the stale pose it does
+    not reach the waypoint within the navigator's 15 s waypoint timeout (it oscillates and
+    circles, 29 s); on the predicted pose it reaches it in 6 s, as with no delay."""
+    from dhc_navigation.controller import PosePredictor
+
+    def run(compensate, delay_s=1.0, dt=0.05, steps=300):
+        ctrl = WaypointController(ControllerParams(max_speed=0.25, max_turn_rate=1.2, position_tolerance=0.03))
+        pred = PosePredictor(max_age_s=2.0)
+        x, y, th, t = 0.0, 0.0, math.pi / 2, 0.0
+        history = [(t, (x, y, th))]
+        for _ in range(steps):
+            stamp, seen = next(h for h in reversed(history) if h[0] <= t - delay_s) if t >= delay_s else history[0]
+            pred.measured(stamp, seen)
+            pose = pred.predict(t) if compensate else seen
+            v, w, reached = ctrl.command(pose, (1.0, 0.0), dt)
+            if reached and math.dist((x, y), (1.0, 0.0)) <= 0.05:
+                return True
+            pred.command(t, v, w)
+            x += v * math.cos(th) * dt
+            y += v * math.sin(th) * dt
+            th = wrap_angle(th + w * dt)
+            t += dt
+            history.append((t, (x, y, th)))
+        return False
+
+    assert run(compensate=True)
+    assert not run(compensate=False)

@@ -65,5 +65,7 @@ navigator:
   distance_step_m: 0.02
   # motion after the last non-zero cmd_vel still counts as driven distance [s]
   motion_coast_s: 0.3
+  # control uses the mocap pose predicted to now from the commands sent since its stamp; a pose older than this stops the robot until a fresh one arrives [s]
+  max_pose_age_s: 1.0
   # a waypoint not reached in this long (blocked, e.g. by a failed robot) is given up: observe from where the robot is and go on [s]
   waypoint_timeout_s: 15.0

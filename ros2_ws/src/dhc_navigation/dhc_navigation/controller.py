@@ -12,6 +12,7 @@ heading error drives a PID on the angular rate; the forward speed is a PID on th
 remaining distance, scaled by ``max(0, cos(heading error))`` so the robot turns in
 place before it drives, and capped at ``max_speed``.
 """
+import collections
 import dataclasses
 import math
 
@@ -240,3 +241,71 @@ class DistanceCounter:
             self._anchor = xy
         self._was_moving = bool(moving)
         return self.distance
+
+
+class PosePredictor:
+    """The robot's pose *now*, from the last measured pose and the commands sent since.
+
+    A motion-capture pose arrives some time after its stamp (tens of ms on an idle
+    machine, half a second on a loaded one). A heading loop closed on the stale pose
+    overshoots and, with enough delay, oscillates in place. The predictor integrates the
+    unicycle model over the commands sent since the pose's stamp (each in effect from the
+    time it was sent), which removes that delay from the loop.
+
+    Parameters
+    ----------
+    max_age_s : float
+        A pose older than this (s) is not extrapolated: :meth:`predict` returns None.
+    """
+
+    def __init__(self, max_age_s=1.0):
+        if not max_age_s > 0:
+            raise ValueError(f"max_age_s must be > 0, got {max_age_s!r}")
+        self.max_age_s = float(max_age_s)
+        self._commands = collections.deque()      # (t s, v m/s, w rad/s), time order
+        self._pose = None                          # (t s, x, y, yaw)
+
+    def command(self, t, v, w):
+        """Record a command sent at time ``t`` (s)."""
+        self._commands.append((float(t), float(v), float(w)))
+        while len(self._commands) > 1 and self._commands[1][0] < t - 2 * self.max_age_s:
+            self._commands.popleft()
+
+    def measured(self, t, pose):
+        """A measured ``pose`` (x m, y m, yaw rad) stamped ``t`` (s); older ones are ignored."""
+        if self._pose is None or t >= self._pose[0]:
+            self._pose = (float(t), *(float(v) for v in pose))
+
+    def age(self, now):
+        """Seconds since the stamp of the last measured pose (inf without one)."""
+        return math.inf if self._pose is None else now - self._pose[0]
+
+    def predict(self, now):
+        """``(x, y, yaw)`` at time ``now`` (s), or None if no pose or it is too old."""
+        if self._pose is None or self.age(now) > self.max_age_s:
+            return None
+        t, x, y, th = self._pose
+        if now <= t:
+            return x, y, th
+        cmds = list(self._commands)
+        v = w = 0.0
+        for tc, vc, wc in cmds:                    # the command in effect at the stamp
+            if tc <= t:
+                v, w = vc, wc
+        edges = [tc for tc, _, _ in cmds if t < tc < now] + [now]
+        upcoming = [(tc, vc, wc) for tc, vc, wc in cmds if t < tc < now]
+        k = 0
+        for end in edges:
+            dt = end - t
+            if abs(w) > 1e-9:
+                x += v / w * (math.sin(th + w * dt) - math.sin(th))
+                y -= v / w * (math.cos(th + w * dt) - math.cos(th))
+            else:
+                x += v * dt * math.cos(th)
+                y += v * dt * math.sin(th)
+            th = wrap_angle(th + w * dt)
+            t = end
+            if k < len(upcoming):
+                _, v, w = upcoming[k]
+                k += 1
+        return x, y, th

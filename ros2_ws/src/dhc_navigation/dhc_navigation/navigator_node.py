@@ -16,7 +16,11 @@ landmarks first (:func:`dhc_navigation.path_planner.plan_path`: shortest path ke
 the straight line is driven around. A segment not finished in ``waypoint_timeout_s`` is
 planned again around the teammates' last positions too (a stopped or failed robot in
 the way); a busy waypoint still blocked after that is observed from where the robot is,
-a transit or depot target is never given up (the auction needs the robot there).
+a transit or depot target is given up only when a teammate stands on it (within
+``2 robot_radius_m + repulsion_distance_m + position_tolerance_m``: e.g. a failed robot
+parked on the entry pose of the cluster it was sensing) and re-planning did not help; the
+robot then stops where it is and reports the target finished. Otherwise it keeps trying
+(the auction needs the robot there).
 
 Subscribes ``mocap/pose`` (PoseStamped), ``auction/task`` (NavigationTask, latched),
 ``joint_states``, ``landmarks/estimates`` and the teammates' ``/<mate>/task_status``;
@@ -40,8 +44,8 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import LandmarkEstimateArray, NavigationTask, TaskStatus
-from dhc_navigation.controller import (ControllerParams, DistanceCounter, SettleTimer, WaypointController,
-                                      wrap_angle)
+from dhc_navigation.controller import (ControllerParams, DistanceCounter, PosePredictor, SettleTimer,
+                                      WaypointController, wrap_angle)
 from dhc_navigation.path_planner import plan_path
 from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
 
@@ -79,9 +83,16 @@ PARAMETERS = {
     "via_tolerance_m": (0.06, "an intermediate point of a planned path is passed within this distance [m]"),
     "distance_step_m": (0.02, "the driven distance is summed in straight pieces at least this long [m]"),
     "motion_coast_s": (0.3, "motion after the last non-zero cmd_vel still counts as driven distance [s]"),
+    "max_pose_age_s": (1.0, "control uses the mocap pose predicted to now from the commands sent since its "
+                            "stamp; a pose older than this stops the robot until a fresh one arrives [s]"),
     "waypoint_timeout_s": (15.0, "a waypoint not reached in this long (blocked, e.g. by a failed robot) "
                                  "is given up: observe from where the robot is and go on [s]"),
 }
+
+
+def _stamp(t):
+    """builtin_interfaces/Time as float seconds."""
+    return t.sec + 1e-9 * t.nanosec
 
 
 class Navigator(Node):
@@ -108,7 +119,8 @@ class Navigator(Node):
             repulsion_distance=self.p["repulsion_distance_m"]))
         self.pan_settle = SettleTimer(self.p["pan_settle_s"])
         self.pan_target = 0.0                   # pan goal of the current observation, rad
-        self.pose = None
+        self.pose = None                        # last measured pose (x, y, yaw)
+        self.predictor = PosePredictor(self.p["max_pose_age_s"])
         self.pan = None
         self.counts = {}
         self.mates = {}
@@ -118,11 +130,14 @@ class Navigator(Node):
         self.estimates_heard = False
         self._reset_progress()
         cb = ReentrantCallbackGroup()
+        # tasks and the control loop share one mutually exclusive group: tasks are handled
+        # in arrival order and never while the control loop is using the current one
+        control = MutuallyExclusiveCallbackGroup()
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", RELIABLE)
         self.pan_pub = self.create_publisher(Float64, "pan/command", RELIABLE)
         self.status_pub = self.create_publisher(TaskStatus, "task_status", RELIABLE)
         self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE, callback_group=cb)
-        self.create_subscription(NavigationTask, "auction/task", self._on_task, LATCHED, callback_group=cb)
+        self.create_subscription(NavigationTask, "auction/task", self._on_task, LATCHED, callback_group=control)
         self.create_subscription(JointState, "joint_states", self._on_joints, RELIABLE, callback_group=cb)
         self.create_subscription(LandmarkEstimateArray, "landmarks/estimates", self._on_estimates, RELIABLE,
                                  callback_group=cb)
@@ -133,7 +148,7 @@ class Navigator(Node):
                                          RELIABLE, callback_group=cb)
         self.capture = self.create_client(Trigger, "stereo/capture", callback_group=cb)
         self.dt = 1.0 / self.p["control_rate_hz"]
-        self.create_timer(self.dt, self._control, callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_timer(self.dt, self._control, callback_group=control)
         self.create_timer(1.0 / self.p["status_rate_hz"], self._publish_status, callback_group=cb)
 
     # inputs -----------------------------------------------------------------------------
@@ -141,6 +156,8 @@ class Navigator(Node):
         q = msg.pose.orientation
         yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
         self.pose = (msg.pose.position.x, msg.pose.position.y, yaw)
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.predictor.measured(stamp, self.pose)
         self.odometer.update(self.pose[:2], time.monotonic() <= self.moving_until)
 
     def _on_joints(self, msg):
@@ -162,8 +179,15 @@ class Navigator(Node):
                 self.estimates[int(e.landmark_id)] = np.array([e.position.x, e.position.y, e.position.z])
 
     def _on_task(self, msg):
-        if self.task is not None and msg.sequence == self.task.sequence:
-            return
+        if self.task is not None:
+            if msg.sequence == self.task.sequence:
+                return
+            if _stamp(msg.header.stamp) < _stamp(self.task.header.stamp):
+                # an older task delivered late must never replace a newer one (the robot
+                # would drive off to a cluster the auction has since given away)
+                self.get_logger().warning(f"task {msg.sequence} is older than the current task "
+                                          f"{self.task.sequence}; ignored")
+                return
         if msg.mode == NavigationTask.MODE_BUSY and (msg.cluster_id, msg.entry_index) not in self.trajectories:
             self.get_logger().error(f"task {msg.sequence}: no trajectory for cluster {msg.cluster_id} "
                                     f"entry {msg.entry_index}; ignored")
@@ -204,7 +228,25 @@ class Navigator(Node):
 
     # control ------------------------------------------------------------------------------
     def _stop(self):
-        self.cmd_pub.publish(Twist())
+        self._send(Twist())
+
+    def _send(self, twist):
+        self.predictor.command(self._ros_now(), twist.linear.x, twist.angular.z)
+        self.cmd_pub.publish(twist)
+
+    def _ros_now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _pose_now(self):
+        """The pose predicted to now (latency compensation), or None (and stop) if it is stale."""
+        now = self._ros_now()
+        pose = self.predictor.predict(now)
+        if pose is None:
+            self._stop()
+            self.get_logger().warning(f"motion-capture pose is {self.predictor.age(now):.2f} s old "
+                                      f"(> max_pose_age_s {self.p['max_pose_age_s']}); holding still",
+                                      throttle_duration_sec=2.0)
+        return pose
 
     def _obstacles(self):
         mates = np.array([[x, y, self.p["robot_radius_m"]] for x, y in self.mates.values()]).reshape(-1, 3)
@@ -225,9 +267,10 @@ class Navigator(Node):
             return
         if self.phase == "drive":
             target = self._drive_target()
-            if target is None:
+            pose = self._pose_now()
+            if target is None or pose is None:
                 return
-            v, w, reached = self.controller.command(self.pose, target, self.dt, self._obstacles())
+            v, w, reached = self.controller.command(pose, target, self.dt, self._obstacles())
             if not reached and time.monotonic() - self.phase_since > self.p["waypoint_timeout_s"]:
                 reached = self._blocked()
             if reached:
@@ -238,9 +281,12 @@ class Navigator(Node):
                 else:
                     self._advance()
                 return
-            self.cmd_pub.publish(self._twist(v, w))
+            self._send(self._twist(v, w))
         elif self.phase == "sidestep":
-            v, w, reached = self.controller.command(self.pose, self.sidestep, self.dt, self._obstacles())
+            pose = self._pose_now()
+            if pose is None:
+                return
+            v, w, reached = self.controller.command(pose, self.sidestep, self.dt, self._obstacles())
             if not reached and time.monotonic() - self.phase_since > self.p["waypoint_timeout_s"]:
                 self.get_logger().warning("sidestep not reached (blocked?); observing from here")
                 reached = True
@@ -249,7 +295,7 @@ class Navigator(Node):
                 self.controller.reset()
                 self._start_pointing(keep_retries=True)
             else:
-                self.cmd_pub.publish(self._twist(v, w))
+                self._send(self._twist(v, w))
         elif self.phase == "verify":
             self._stop()
             lid = int(self.targets[self.index])
@@ -316,6 +362,12 @@ class Navigator(Node):
         """The current segment timed out; returns whether to treat the waypoint as reached."""
         busy = self.task.mode == NavigationTask.MODE_BUSY
         goal = self.waypoints[self.index].round(3).tolist()
+        holder = self._goal_holder()
+        if not busy and self.replans > 0 and holder is not None:
+            self.get_logger().warning(
+                f"waypoint {self.index} {goal} is held by {holder} and not reachable after re-planning; "
+                f"stopping at ({self.pose[0]:.3f}, {self.pose[1]:.3f}) as close as it gets")
+            return True
         if self.replans == 0 or not busy:
             self.replans += 1
             self.route = self._plan(self.waypoints[self.index], around_mates=True)
@@ -329,6 +381,15 @@ class Navigator(Node):
             f"waypoint {self.index} {goal} still not reached after re-planning; observing from "
             f"({self.pose[0]:.3f}, {self.pose[1]:.3f})")
         return True
+
+    def _goal_holder(self):
+        """The teammate standing on the current waypoint (it cannot be reached), or None."""
+        goal = self.waypoints[self.index][:2]
+        reach = 2 * self.p["robot_radius_m"] + self.p["repulsion_distance_m"] + self.p["position_tolerance_m"]
+        for name, (x, y) in self.mates.items():
+            if math.dist(goal, (x, y)) <= reach:
+                return name
+        return None
 
     def _twist(self, v, w):
         t = Twist()

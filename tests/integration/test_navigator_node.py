@@ -1,0 +1,155 @@
+"""navigator over DDS, driving a kinematic robot the test closes the loop on: a transit
+target is reached within tolerance; a transit target a stopped teammate stands next to
+(a failed robot parked on a cluster's entry pose) is given up after the re-planning
+timeout and reported finished, instead of being chased for ever."""
+import math
+
+import pytest
+
+from rosutil import NodeProcess, spin_until
+
+TIMEOUT_S = 1.5          # waypoint_timeout_s of the node under test
+
+
+@pytest.fixture(scope="module")
+def lab_bundle(tmp_path_factory):
+    from planner_core.bundle import build_bundle
+    from planner_core.scenario import load_scenario
+    out = tmp_path_factory.mktemp("bundle") / "lab"
+    build_bundle(load_scenario("vii-lab"), out, workers=1, progress=False)
+    return out
+
+
+class KinematicRobot:
+    """Unicycle integrating the navigator's cmd_vel; publishes mocap/pose (PoseStamped)."""
+
+    def __init__(self, node, x, y, yaw):
+        from geometry_msgs.msg import PoseStamped, Twist
+        self.node, self.x, self.y, self.yaw = node, x, y, yaw
+        self.v = self.w = 0.0
+        self.pub = node.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
+        node.create_subscription(Twist, "/r1/cmd_vel", self._on_cmd, 10)
+        self._msg_type = PoseStamped
+
+    def _on_cmd(self, msg):
+        self.v, self.w = msg.linear.x, msg.angular.z
+
+    def step(self, dt):
+        self.x += self.v * math.cos(self.yaw) * dt
+        self.y += self.v * math.sin(self.yaw) * dt
+        self.yaw += self.w * dt
+        m = self._msg_type()
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.header.frame_id = "map"
+        m.pose.position.x, m.pose.position.y = self.x, self.y
+        m.pose.orientation.z, m.pose.orientation.w = math.sin(self.yaw / 2), math.cos(self.yaw / 2)
+        self.pub.publish(m)
+
+
+def run_transit(tmp_path, bundle, start, target, mate):
+    """Drive a transit task to ``target`` with teammate r2 parked at ``mate``; returns
+    (finished, final (x, y), seconds until finished, navigator log)."""
+    import rclpy
+    from dhc_interfaces.msg import NavigationTask, TaskStatus
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    params = dict(bundle_path=str(bundle), robot_id="r1", teammates="[r2]", waypoint_timeout_s=TIMEOUT_S)
+    proc = NodeProcess("dhc_navigation", "navigator", "/r1", params, tmp_path)
+    rclpy.init()
+    node = rclpy.create_node("navigator_test")
+    try:
+        robot = KinematicRobot(node, *start)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        task_pub = node.create_publisher(NavigationTask, "/r1/auction/task", latched)
+        mate_pub = node.create_publisher(TaskStatus, "/r2/task_status", 10)
+        statuses = []
+        node.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
+
+        def tick():
+            robot.step(0.02)
+            m = TaskStatus(robot_id="r2")
+            m.position.x, m.position.y = mate
+            mate_pub.publish(m)
+            return False
+
+        # the navigator is up and tracking the pose once it reports a position
+        assert spin_until(node, lambda: tick() or any(abs(s.position.x - start[0]) < 1e-6 for s in statuses),
+                          30, step_s=0.02), proc.log()
+        task = NavigationTask(sequence=1, mode=NavigationTask.MODE_TRANSIT, cluster_id=0, entry_index=-1)
+        task.target.x, task.target.y = target
+        task_pub.publish(task)
+        t0 = node.get_clock().now().nanoseconds * 1e-9
+
+        def done():
+            tick()
+            return any(s.task_sequence == 1 and s.finished for s in statuses)
+
+        finished = spin_until(node, done, 6 * TIMEOUT_S + 20, step_s=0.02)
+        took = node.get_clock().now().nanoseconds * 1e-9 - t0
+        return finished, (robot.x, robot.y), took, proc.log()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.stop()
+
+
+def test_transit_target_reached(ros_domain, tmp_path, lab_bundle):
+    start, target = (0.3, 0.3, 0.0), (0.9, 0.45)
+    finished, (x, y), _, log = run_transit(tmp_path, lab_bundle, start, target, mate=(2.5, 2.5))
+    assert finished, log
+    assert math.dist((x, y), target) <= 0.03 + 0.01, (x, y)     # position_tolerance_m + one step
+    assert "held by" not in log
+
+
+def test_transit_target_held_by_a_stopped_teammate_is_given_up(ros_domain, tmp_path, lab_bundle):
+    start, target = (0.3, 0.3, 0.0), (0.9, 0.45)
+    mate = (target[0] + 0.40, target[1])          # inside the repulsion reach, outside the goal's keep-out
+    finished, (x, y), took, log = run_transit(tmp_path, lab_bundle, start, target, mate)
+    assert finished, log
+    assert "is held by r2" in log, log
+    assert took >= 2 * TIMEOUT_S                  # re-planned once before giving up
+    assert math.dist((x, y), target) > 0.03       # it stopped short: the target was not reachable
+    assert math.dist((x, y), mate) >= 0.34 + 0.02 # and kept clear of the teammate (2 robot radii)
+
+
+def test_late_older_task_never_replaces_the_current_one(ros_domain, tmp_path, lab_bundle):
+    import rclpy
+    from dhc_interfaces.msg import NavigationTask, TaskStatus
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    params = dict(bundle_path=str(lab_bundle), robot_id="r1", teammates="[r2]")
+    proc = NodeProcess("dhc_navigation", "navigator", "/r1", params, tmp_path)
+    rclpy.init()
+    node = rclpy.create_node("navigator_test")
+    try:
+        robot = KinematicRobot(node, 0.3, 0.3, 0.0)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        task_pub = node.create_publisher(NavigationTask, "/r1/auction/task", latched)
+        statuses = []
+        node.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
+
+        def tick():
+            robot.step(0.02)
+            return False
+
+        old = NavigationTask(sequence=1, mode=NavigationTask.MODE_TRANSIT, cluster_id=0, entry_index=-1)
+        old.header.stamp = node.get_clock().now().to_msg()
+        old.target.x, old.target.y = 0.9, 0.45
+        new = NavigationTask(sequence=2, mode=NavigationTask.MODE_DONE, cluster_id=-1, entry_index=-1)
+        new.header.stamp = node.get_clock().now().to_msg()
+        task_pub.publish(new)
+        assert spin_until(node, lambda: tick() or any(s.task_sequence == 2 and s.finished for s in statuses),
+                          30, step_s=0.02), proc.log()
+        task_pub.publish(old)                     # the older task, delivered late
+        assert spin_until(node, lambda: tick() or "task 1 is older than the current task 2" in proc.log(),
+                          10, step_s=0.02), proc.log()
+        n = len(statuses)
+        spin_until(node, lambda: tick() or len(statuses) >= n + 5, 10, step_s=0.02)
+        assert statuses[-1].task_sequence == 2 and statuses[-1].mode == NavigationTask.MODE_DONE
+        assert math.dist((robot.x, robot.y), (0.3, 0.3)) < 1e-9      # it never drove off
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.stop()
