@@ -425,3 +425,33 @@ def test_arc_at_the_end_without_the_navigators_word_is_not_done(tasks):
     r.step(t + 1, (33.0, 0.0), 3.0, path_finished=True)
     r.communicate(t + 1.5)
     assert r.completed == (2,)
+
+
+def test_transit_arrives_on_the_navigators_word_short_of_the_entry(tasks):
+    """The navigator stopped 0.3 m short of c2's entry (a teammate stands on it): without
+    its word the robot waits in transit for ever; with it, the auction moves on to busy."""
+    r = robot(tasks, start=(20.0, 0.0), arrival_tolerance=0.06)
+    t, _ = run_alone(r, until=lambda r: r.phase == "transit" and r.next_cluster == 2)
+    short = (29.7, 0.0)
+    for k in range(5):
+        r.communicate(t + k)
+        cmd = r.step(t + k + 0.5, short, at_target=False)
+        assert r.phase == "transit" and cmd.mode == "transit"
+    r.communicate(t + 10)
+    r.step(t + 10.5, short, at_target=True)
+    assert r.phase in ("wait", "busy"), r.phase
+    for k in range(3):
+        r.communicate(t + 11 + k)
+        cmd = r.step(t + 11.5 + k, short)
+    assert r.phase == "busy" and r.current_cluster == 2 and cmd.mode == "busy"
+
+
+def test_depot_reached_on_the_navigators_word():
+    only = ClusterTask.build(0, [_traj(0, [[5, 0], [6, 0]], [True, True], [3, 3])], [3])
+    r = robot([only], start=(0.0, 0.0), arrival_tolerance=0.06)
+    t, _ = run_alone(r, until=lambda r: r.phase == "depot")
+    near = (0.2, 0.1)                                  # 0.22 m from the depot
+    r.step(t, near, at_target=False)
+    assert r.phase == "depot"
+    r.step(t + 1, near, at_target=True)
+    assert r.phase == "done"

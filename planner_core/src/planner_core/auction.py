@@ -5,7 +5,7 @@ simulator, or the ROS ``auction_coordinator`` node) feeds it
 
 * ``communicate(now, inbox) -> outbox`` once per communication round ``s`` (the paper's
   coordination block): merge what the neighbours said, resolve auctions, choose and bid;
-* ``step(now, position, arc_length=None, path_finished=None) -> NavigationCommand`` once
+* ``step(now, position, arc_length=None, path_finished=None, at_target=None) -> NavigationCommand`` once
   per motion step ``k`` (the navigation block): the next position by eq. 13 (busy: ``ξ_{p,j}(ℓ + δℓ)``) or
   eq. 14 (transit: ``δℓ`` straight toward the closest entry point of the next cluster).
 
@@ -456,7 +456,7 @@ class AuctionRobot:
             self._stamp[idx], self._ids[self._sensed])
 
     # ------------------------------------------------------------------ navigation
-    def step(self, now, position, arc_length=None, path_finished=None):
+    def step(self, now, position, arc_length=None, path_finished=None, at_target=None):
         """One motion step ``k``: where to go next.
 
         Parameters
@@ -474,6 +474,14 @@ class AuctionRobot:
             as done exactly when it is True, whatever ``arc_length`` says: a trajectory of
             zero length, or one whose last waypoints repeat its end point, is not done
             until its observations are. Default: done when ``arc_length`` reaches ``L``.
+        at_target : bool, optional
+            Transit / depot: the robot's navigator reports that it stopped at the target
+            of the current command, or as close to it as it can get (a teammate standing
+            on it). True counts as arrival at the closest entry point (or the depot)
+            whatever the distance; otherwise arrival is geometric (within
+            ``arrival_tolerance``). A navigator's tolerance and the position this robot
+            sees can differ by more than that tolerance, and the robot, stopped, would
+            wait for ever.
 
         Returns
         -------
@@ -496,9 +504,9 @@ class AuctionRobot:
         if self._phase == BUSY:
             cmd = self._busy_step(arc_length, path_finished)
         elif self._phase in (TRANSIT, WAIT) and self._next != NONE:
-            cmd = self._transit_step()
+            cmd = self._transit_step(bool(at_target))
         elif self._phase == DEPOT:
-            cmd = self._depot_step()
+            cmd = self._depot_step(bool(at_target))
         else:
             cmd = dict(target=pos.copy(), cluster=NONE)
         ev, self._events = tuple(self._events), []
@@ -538,7 +546,7 @@ class AuctionRobot:
             return goal.copy(), dist
         return self._pos + (self._dl / dist) * diff, self._dl
 
-    def _transit_step(self):
+    def _transit_step(self, at_target=False):
         c = self._next
         rows = self._entry_rows(c)
         cid = int(self._ids[c])
@@ -550,7 +558,7 @@ class AuctionRobot:
                         distance=float(np.sqrt(diff @ diff)))
         d = np.sqrt(((rows - self._pos) ** 2).sum(axis=1))
         j = int(np.argmin(d))                          # eq. 14: closest entry point
-        if d[j] <= self._tol:
+        if d[j] <= self._tol or at_target:
             self._phase, self._waits, self._wait_row = WAIT, 0, j
             self._event("arrived", c, entry_index=self._tasks[c].trajectories[j].entry_index)
             return dict(target=rows[j].copy(), cluster=cid,
@@ -559,9 +567,9 @@ class AuctionRobot:
         target, dist = self._move_toward(rows[j])
         return dict(target=target, cluster=cid, distance=dist)
 
-    def _depot_step(self):
+    def _depot_step(self, at_target=False):
         diff = self._depot - self._pos
-        if float(np.sqrt(diff @ diff)) <= self._tol:
+        if float(np.sqrt(diff @ diff)) <= self._tol or at_target:
             self._phase = DONE
             self._event("done")
             return dict(target=self._depot.copy(), cluster=NONE, distance=float(np.sqrt(diff @ diff)))

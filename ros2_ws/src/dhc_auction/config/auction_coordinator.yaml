@@ -21,7 +21,7 @@ auction_coordinator:
   release_timeout_s: 15.0
   # rounds a robot holds its claim at the entry point before it starts sensing
   start_rounds: 2
-  # distance at which an entry point / the depot counts as reached [m]
+  # distance at which an entry point / the depot counts as reached, unless the navigator reports the task finished first [m]
   arrival_tolerance_m: 0.06
   # communication round period [s]
   comm_period_s: 0.5

@@ -22,7 +22,11 @@ service and filter heard), and then every teammate's navigator reports ready too
 ``team_start_timeout_s`` has passed (a teammate that never comes up must not block the
 team). A busy trajectory counts as done only when the navigator reports the task
 ``finished`` (its observations included), never from the arc length alone, so the
-navigator's finished status is always published before the robot moves on.
+navigator's finished status is always published before the robot moves on. Likewise a
+transit or depot task counts as reached when the navigator reports it finished (or the
+robot is within ``arrival_tolerance_m``): the navigator's tolerance and this node's view
+of the position can differ, and a teammate standing on an entry point makes it
+unreachable; the stopped robot must not wait for ever.
 
 Senders beyond ``comm_range_m`` are ignored by the auction itself. A malformed
 teammate message is rejected with a logged reason; the auction goes on. New bids are
@@ -48,7 +52,8 @@ PARAMETERS = {
     "step_length_m": (0.05, "delta-l of eqs. 13-14 [m] (the navigator does the actual tracking)"),
     "release_timeout_s": (15.0, "a claim whose owner was not heard for this long becomes free again [s]"),
     "start_rounds": (2, "rounds a robot holds its claim at the entry point before it starts sensing"),
-    "arrival_tolerance_m": (0.06, "distance at which an entry point / the depot counts as reached [m]"),
+    "arrival_tolerance_m": (0.06, "distance at which an entry point / the depot counts as reached, "
+                            "unless the navigator reports the task finished first [m]"),
     "comm_period_s": (0.5, "communication round period [s]"),
     "step_period_s": (0.2, "motion step period [s]"),
     "team_start_timeout_s": (60.0, "once this robot is ready, wait at most this long for every teammate to "
@@ -207,6 +212,14 @@ class AuctionCoordinator(Node):
             return traj.length, True
         return min(max(st.progress_m, 0.0), traj.length), False
 
+    def _at_target(self):
+        """Whether the navigator reports the current transit / depot task finished (it
+        stopped at the target, or as close as a teammate standing on it lets it)."""
+        st, key = self.status, self.task_key
+        if st is None or key is None or st.task_sequence != self.sequence or not st.finished:
+            return False
+        return key[0] in (NavigationTask.MODE_TRANSIT, NavigationTask.MODE_DEPOT) and st.mode == key[0]
+
     def _step(self):
         if not self.started or self.position is None:
             return
@@ -217,7 +230,8 @@ class AuctionCoordinator(Node):
                 self.last_arc, finished = reported
             arc = self.last_arc               # the robot's real progress, never a guess
             finished = bool(finished)         # done only on the navigator's word
-        cmd = self.robot.step(self._now(), self.position, arc, path_finished=finished)
+        cmd = self.robot.step(self._now(), self.position, arc, path_finished=finished,
+                              at_target=self._at_target())
         self._handle_events(cmd.events)
         self._publish_task(cmd)
 

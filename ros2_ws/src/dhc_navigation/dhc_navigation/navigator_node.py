@@ -248,6 +248,10 @@ class Navigator(Node):
                                       throttle_duration_sec=2.0)
         return pose
 
+    def _measured_at(self, target):
+        """Whether the last *measured* pose is within ``position_tolerance_m`` of ``target``."""
+        return math.dist(self.pose[:2], target) <= self.p["position_tolerance_m"]
+
     def _obstacles(self):
         mates = np.array([[x, y, self.p["robot_radius_m"]] for x, y in self.mates.values()]).reshape(-1, 3)
         return np.vstack([self.landmark_obstacles, mates])
@@ -271,6 +275,10 @@ class Navigator(Node):
             if target is None or pose is None:
                 return
             v, w, reached = self.controller.command(pose, target, self.dt, self._obstacles())
+            if reached and not self._measured_at(target):
+                # the prediction says so, the last measured pose not yet: hold still until
+                # the measurement catches up (the prediction then falls back onto it)
+                reached, v, w = False, 0.0, 0.0
             if not reached and time.monotonic() - self.phase_since > self.p["waypoint_timeout_s"]:
                 reached = self._blocked()
             if reached:
