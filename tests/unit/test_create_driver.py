@@ -521,6 +521,39 @@ def test_mode_change_makes_the_wheel_state_unknown(rig):
     assert drv.set_velocity(0.1, 0.0).sent
 
 
+def test_a_lost_safe_command_is_sent_again_not_taken_for_a_refusal(rig):
+    """The driver sends its stop sequence (Start, Safe, ...) after a mode change while
+    frames keep coming; the Safe is lost (a lagging or lossy link). Passive with no
+    hazard is not a refusal: the sequence is sent again, the robot reaches Safe and
+    accepts commands (it used to stay latched in Passive, 'safe refused: unknown', for
+    the rest of a loaded mission)."""
+    sim, drv = rig
+    before = drv.status().stop_sequences
+    sim.lose_commands(131, 1)
+    with sim._lock:             # another program on the bus: Full mode
+        sim._model.mode = OIMode.FULL
+    assert wait_for(lambda: drv.status().stop_sequences >= before + 2, 4.0), drv.status()
+    assert wait_for(lambda: drv.status().state == "ok", 4.0), drv.status()
+    st = drv.status()
+    assert st.passive_reason is None and sim.mode == OIMode.SAFE
+    assert [c.opcode for c in sim.command_log()].count(131) >= 2   # connect + the re-send
+    drive_for(drv, 0.2, 0.0, 0.2)
+    assert sim.wheel_speeds_mm_s()[0] > 0
+
+
+def test_safe_refused_for_a_wheel_drop_is_latched_with_its_reason(rig):
+    sim, drv = rig
+    sim.set_wheel_drop(True)
+    assert wait_for(lambda: drv.status().state == "passive", 2.0), drv.status()
+    sim.stall_stream(0.5)                    # restart: Safe is sent, the OI refuses it
+    assert wait_for(lambda: drv.status().stream_restarts >= 1, 3.0), drv.status()
+    assert wait_for(lambda: drv.status().last_frame_age_s is not None
+                    and drv.status().last_frame_age_s < 0.1, 3.0)
+    st = drv.status()
+    assert st.state == "passive" and "wheel drop" in st.passive_reason, st
+    assert drv.set_velocity(0.1, 0.0).sent is False
+
+
 def test_auto_resume_safe_returns_to_safe_once_the_cliff_is_gone():
     sim, drv = make(auto_resume_safe=True, auto_resume_delay_s=0.2, reconnect_period_s=0.1)
     try:

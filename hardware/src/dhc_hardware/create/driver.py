@@ -20,6 +20,10 @@ the stream, integrates odometry and supervises:
   ``deadman_timeout_s``;
 * Passive fall-back (packet 35 == 1 after Safe was confirmed: wheel drop, cliff,
   charger): commands are refused until :meth:`CreateDriver.resume_safe`;
+* Safe refused (Passive after the mode sequence): latched with its reason only for a
+  wheel drop, a cliff or a charger, the conditions for which the OI refuses Safe; Passive
+  with none of them is a Safe command not executed yet, and the sequence is re-sent every
+  ``reconnect_period_s``;
 * no feedback (no valid frame for ``feedback_timeout_s``): wheels zeroed, commands
   refused, and every ``reconnect_period_s`` the mode/stream sequence is re-sent;
 * transport errors (``OSError`` on read / write): the port is closed and
@@ -702,8 +706,13 @@ class CreateDriver:
         elif unconfirmed:
             with self._lock:
                 s = self._sensor
-                refused = not self._confirmed and s is not None and s.oi_mode == OIMode.PASSIVE
-                if refused:  # Safe was sent but the robot stays in Passive
+                # Safe was sent but the robot stays in Passive. The OI refuses Safe only
+                # for a wheel drop, a cliff or a charger; Passive without one of them means
+                # the Safe command has not been executed yet (a slow or lagging link whose
+                # frames still predate it) or was lost: send the sequence again.
+                refused = (not self._confirmed and s is not None and s.oi_mode == OIMode.PASSIVE
+                           and _passive_reason(s) != "unknown")
+                if refused:
                     self._latch()
                     self._passive_reason = "safe refused: " + _passive_reason(s)
             if refused:
@@ -849,7 +858,8 @@ class CreateDriver:
                 if not ok and self._parser.good_frames > frames_before:
                     with self._lock:
                         s = self._sensor
-                        if s is not None and s.oi_mode == OIMode.PASSIVE:  # Safe refused
+                        if s is not None and s.oi_mode == OIMode.PASSIVE \
+                                and _passive_reason(s) != "unknown":  # Safe refused (see _supervise)
                             self._latch()
                             self._passive_reason = "safe refused: " + _passive_reason(s)
                     # else: Safe but the stop not (yet) seen executed: connected, commands

@@ -109,6 +109,7 @@ class CreateSimulator:
         self._running = threading.Event()
         self._garbage = bytearray()
         self._drop_p = 0.0
+        self._lose = {}                 # opcode -> commands still to lose
         self._stall_until = 0.0
         self._cut = None
         self._replug_at = None
@@ -266,6 +267,17 @@ class CreateSimulator:
         with self._lock:
             self._cut = {"keep": keep_bytes, "opcode": opcode, "seen": 0,
                          "armed": opcode is None, "replug_after_s": replug_after_s}
+
+    def lose_commands(self, opcode, count=1):
+        """The next ``count`` commands with ``opcode`` never reach the OI (lost on the
+        wire, or the OI busy): e.g. a lost Safe (131) leaves the robot in Passive with no
+        hazard to explain it."""
+        if isinstance(opcode, bool) or not isinstance(opcode, int) or not 0 <= opcode <= 255:
+            raise HardwareConfigError(f"opcode: must be a byte value, got {opcode!r}")
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise HardwareConfigError(f"count: must be an int >= 1, got {count!r}")
+        with self._lock:
+            self._lose[opcode] = self._lose.get(opcode, 0) + count
 
     def pending_command(self):
         """bytes: a partially received command waiting in the OI parser (b"" if none)."""
@@ -441,6 +453,8 @@ class CreateSimulator:
                 if self._cut is not None and data:
                     data, cut = self._apply_cut(data, out)
                 for cmd in self._decoder.feed(data):
+                    if self._lost(cmd):
+                        continue
                     self._commands += 1
                     self._log.append(LoggedCommand(now, cmd.opcode, cmd.data))
                     out += self._model.handle(cmd)
@@ -483,9 +497,17 @@ class CreateSimulator:
         cut["seen"] += min(take, len(data))
         return bytes(data[:take]), cut["seen"] >= cut["keep"]
 
+    def _lost(self, cmd):
+        left = self._lose.get(cmd.opcode, 0)
+        if left:
+            self._lose[cmd.opcode] = left - 1
+        return bool(left)
+
     def _feed_one(self, byte, out):
         now = time.monotonic()
         for cmd in self._decoder.feed(bytes((byte,))):
+            if self._lost(cmd):
+                continue
             self._commands += 1
             self._log.append(LoggedCommand(now, cmd.opcode, cmd.data))
             out += self._model.handle(cmd)
