@@ -26,7 +26,8 @@ Subscribes ``mocap/pose`` (PoseStamped), ``auction/task`` (NavigationTask, latch
 ``joint_states``, ``landmarks/estimates`` and the teammates' ``/<mate>/task_status``;
 publishes ``cmd_vel`` (Twist), ``pan/command`` (Float64, rad) and ``task_status``.
 
-``task_status`` (at ``status_rate_hz`` and on every change) carries ``ready`` once the
+``task_status`` (at ``status_rate_hz`` and on every change, from the first motion-capture
+pose on: its position is the robot's) carries ``ready`` once the
 pose, the pan angle, the capture service and the filter's estimates have all been heard
 (the auction coordinator starts only then), and ``distance_m``: the path driven, counted
 only while the navigator commands motion (and ``motion_coast_s`` after), in steps of at
@@ -490,6 +491,11 @@ class Navigator(Node):
         return float(math.dist(self.pose[:2], self.waypoints[-1]))
 
     def _publish_status(self):
+        if self.pose is None:
+            # nothing to report before the first motion-capture pose: a position of (0, 0)
+            # would put a phantom robot in every teammate's obstacle list (and the robot
+            # is not ready before it has a pose anyway)
+            return
         m = TaskStatus()
         m.header.stamp = self.get_clock().now().to_msg()
         m.header.frame_id = "map"
