@@ -59,13 +59,16 @@ def _stamp(msg, t_ns):
     msg.header.frame_id = "map"
 
 
-def record_run(run_dir, images=True, observations=True, estimates=True, late_pose=False, swing=None):
+def record_run(run_dir, images=True, observations=True, estimates=True, late_pose=False, swing=None,
+               params=None, relative=False):
     """Drive a real TriangulationKf through the stations; return (bag path, node estimator, counts).
 
     ``late_pose``: the pose and pan stamped at the capture reach the node before the
     images but the recorder after them (as on a live bag: each topic arrives on its own).
     ``swing``: index of a station where the servo arrives only 100 ms before the capture
     (its readings at -300 and -200 ms are 0.05 rad off the goal).
+    ``params``: node parameters over NODE_PARAMS; ``relative``: the params file is written
+    as the launcher writes it (paths inside the run relative) and the node runs in the run.
     """
     import rclpy
     from dhc_bringup.team import NodeSpec, write_params_file
@@ -79,10 +82,15 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Image, JointState
 
+    run_dir.mkdir(parents=True, exist_ok=True)
     pfile = write_params_file(NodeSpec("dhc_triangulation", "triangulation_kf", "triangulation_kf", f"/{ROBOT}",
-                                       NODE_PARAMS), run_dir / "params" / f"{ROBOT}__triangulation_kf.yaml")
+                                       dict(NODE_PARAMS, **(params or {}))),
+                              run_dir / "params" / f"{ROBOT}__triangulation_kf.yaml",
+                              run_dir=run_dir if relative else None)
     mp = pytest.MonkeyPatch()
     patch_bundle(mp)
+    if relative:
+        mp.chdir(run_dir)
     rclpy.init(args=["--ros-args", "-r", f"__ns:=/{ROBOT}", "--params-file", str(pfile)])
     node = None
     try:
@@ -319,7 +327,9 @@ def test_bad_inputs_are_rejected_with_a_reason(tmp_path, run, capsys):
     assert replay_cli.main([str(tmp_path / "nope")]) == 2
     assert "no such file" in capsys.readouterr().err
     assert replay_cli.main([str(bag), "--robot", "r9"]) == 2
-    assert "no topics of 'r9'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "robot r9: none of its inputs are in the bag" in err and "/r9/stereo/left/image_raw" in err
+    assert "default names: ['/r1']" in err
     assert replay_cli.main([str(bag), "-p", "no_such_param=1"]) == 2
     assert replay_cli.main([str(bag), "-p", "garbage"]) == 2
     not_mcap = tmp_path / "garbage.mcap"

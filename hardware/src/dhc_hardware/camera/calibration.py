@@ -281,8 +281,41 @@ class StereoCalibration:
     @classmethod
     def from_ros_yaml(cls, left_path, right_path):
         """Load a pair of ROS ``camera_info`` YAML files (module docstring)."""
-        left = _read_ros_yaml(left_path)
-        right = _read_ros_yaml(right_path)
+        return cls._from_ros_cameras(_read_ros_yaml(left_path), _read_ros_yaml(right_path), left_path, right_path)
+
+    @classmethod
+    def from_camera_info(cls, left, right, source="camera_info"):
+        """The pair described by two ``sensor_msgs/CameraInfo`` messages (as published with the images).
+
+        Parameters
+        ----------
+        left, right : object
+            Messages (rclpy or decoded from a bag) or dicts with ``height``, ``width``,
+            ``distortion_model``, ``d``, ``k`` (9), ``r`` (9) and ``p`` (12).
+        source : str
+            Named in errors (e.g. the topic).
+
+        Raises
+        ------
+        CalibrationError
+            The same checks as :meth:`from_ros_yaml` (sizes, matrices, Tx < 0 on the right).
+        """
+        cams = []
+        for side, msg in (("left", left), ("right", right)):
+            get = msg.get if isinstance(msg, dict) else (lambda k, m=msg: getattr(m, k))
+            try:
+                doc = {"image_width": int(get("width")), "image_height": int(get("height")),
+                       "camera_name": side, "distortion_model": str(get("distortion_model")),
+                       "distortion_coefficients": _flat("d", get("d")), "camera_matrix": _flat("k", get("k"), 3, 3),
+                       "rectification_matrix": _flat("r", get("r"), 3, 3),
+                       "projection_matrix": _flat("p", get("p"), 3, 4)}
+            except (AttributeError, KeyError, TypeError, ValueError) as exc:
+                raise config_error("camera_info", f"not a CameraInfo ({exc!r})", f"{source} ({side})") from None
+            cams.append(_parse_ros_doc(doc, f"{source} ({side})", side))
+        return cls._from_ros_cameras(cams[0], cams[1], f"{source} (left)", f"{source} (right)")
+
+    @classmethod
+    def _from_ros_cameras(cls, left, right, left_path, right_path):
         if left["size"] != right["size"]:
             raise config_error("image_width", f"left is {left['size']}, right is {right['size']}",
                                str(right_path))
@@ -512,6 +545,11 @@ class StereoCalibration:
 
 
 # ---------------------------------------------------------------------- file readers
+def _flat(key, values, rows=1, cols=None):
+    data = [float(v) for v in values]
+    return {"rows": rows, "cols": len(data) if cols is None else cols, "data": data}
+
+
 def _read_ros_yaml(path):
     src = str(path)
     try:
@@ -520,6 +558,10 @@ def _read_ros_yaml(path):
         raise config_error("path", f"cannot read ({exc})", src) from None
     except yaml.YAMLError as exc:
         raise config_error("yaml", f"not valid YAML ({exc})", src) from None
+    return _parse_ros_doc(doc, src, pathlib.Path(path).stem)
+
+
+def _parse_ros_doc(doc, src, default_name):
     if not isinstance(doc, dict):
         raise config_error("yaml", "top level must be a mapping", src)
     for key in ("image_width", "image_height", "camera_matrix", "distortion_model",
@@ -545,7 +587,7 @@ def _read_ros_yaml(path):
     p = _ros_matrix(doc, "projection_matrix", (3, 4), src)
     _check_camera_matrix(p[:, :3], "projection_matrix", src)
     return {"size": tuple(size), "K": k, "D": d, "R": r, "P": p,
-            "name": str(doc.get("camera_name") or pathlib.Path(path).stem)}
+            "name": str(doc.get("camera_name") or default_name)}
 
 
 def _ros_matrix(doc, key, shape, src):

@@ -24,10 +24,10 @@ def launch_nodes(specs, run_dir, node_class):
     from .team import write_params_file
     nodes = []
     for spec in specs:
-        pfile = write_params_file(spec, params_file_path(run_dir, spec))
+        pfile = write_params_file(spec, params_file_path(run_dir, spec), run_dir=run_dir)
         nodes.append(node_class(package=spec.package, executable=spec.executable, name=spec.name,
                                 namespace=spec.namespace, parameters=[str(pfile)], output="screen",
-                                emulate_tty=True))
+                                emulate_tty=True, cwd=str(pathlib.Path(run_dir).resolve())))
     return nodes
 
 

@@ -87,14 +87,15 @@ class Supervisor:
         return self
 
     def _spawn(self, spec, exe):
-        pfile = team_mod.write_params_file(spec, params_file_path(self.run_dir, spec))
+        # paths inside the run are written relative to it, and the node runs in it
+        pfile = team_mod.write_params_file(spec, params_file_path(self.run_dir, spec), run_dir=self.run_dir)
         log_path = self.run_dir / "logs" / f"{pfile.stem}.log"
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.name}",
-               "--params-file", str(pfile)]
+               "--params-file", str(pfile.resolve())]
         log = open(log_path, "ab")
         try:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                    env=self.env, start_new_session=True)
+                                    env=self.env, start_new_session=True, cwd=str(self.run_dir))
         finally:
             log.close()
         logger.info("started %s/%s (pid %d)", spec.namespace.rstrip("/"), spec.name, proc.pid)

@@ -316,8 +316,37 @@ def _mission_parameters(team, robot, exe, bundle_path, run_dir, names):
     return {}
 
 
-def write_params_file(spec, path):
+def run_relative_parameters(parameters, run_dir):
+    """``parameters`` with every absolute path inside ``run_dir`` made relative to it.
+
+    The nodes of a run are started in the run directory (``cwd``), so a relative path
+    names the same file for them, and a run directory that is moved or copied (to replay
+    it elsewhere) keeps every path it holds valid. Paths outside the run stay absolute.
+    """
+    root = pathlib.Path(run_dir).resolve()
+    out = {}
+    for name, value in parameters.items():
+        if isinstance(value, str) and value.startswith("/"):
+            try:
+                rel = pathlib.Path(value).resolve().relative_to(root)
+            except ValueError:
+                rel = None
+            if rel is not None:
+                value = str(rel) if str(rel) != "." else "."
+        out[name] = value
+    return out
+
+
+def write_params_file(spec, path, run_dir=None):
     """Write one node's parameters as a ROS 2 ``--params-file`` YAML.
+
+    Parameters
+    ----------
+    spec : NodeSpec
+    path : path-like
+    run_dir : path-like, optional
+        The node runs in this directory: absolute paths inside it are written relative
+        to it (:func:`run_relative_parameters`).
 
     Returns
     -------
@@ -326,5 +355,6 @@ def write_params_file(spec, path):
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fq = f"{spec.namespace.rstrip('/')}/{spec.name}"
-    path.write_text(yaml.safe_dump({fq: {"ros__parameters": spec.parameters}}, sort_keys=True))
+    params = spec.parameters if run_dir is None else run_relative_parameters(spec.parameters, run_dir)
+    path.write_text(yaml.safe_dump({fq: {"ros__parameters": params}}, sort_keys=True))
     return path

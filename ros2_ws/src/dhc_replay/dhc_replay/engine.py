@@ -13,6 +13,13 @@ Two modes:
   fused again: :meth:`LandmarkEstimator.process_observation`.
 
 The result is compared with the last recorded ``landmarks/estimates`` of the robot.
+
+Topics are mapped by :mod:`dhc_replay.topics` (namespace, per-input names, absolute
+topics); images may be raw or ``CompressedImage``; the pan angle is the ``pan_joint``
+entry of ``joint_states`` (by name, :func:`pan_from_joint_state`, as the node takes it).
+Without a calibration in the parameters, the camera is the bag's ``camera_info``.
+Anything the replay had to assume (no params file, a ``camera_info`` that contradicts
+the parameters, no observation fused, ...) is a warning in :attr:`ReplayResult.warnings`.
 """
 import collections
 import dataclasses
@@ -23,20 +30,15 @@ import numpy as np
 from dhc_hardware.errors import HardwareConfigError
 
 from .bag_reader import BagFormatError, BagReader, Damage
-from dhc_triangulation.estimator import StampedHistory, stamp_ns, yaw_of
-from dhc_triangulation.estimator import image_to_array as image_array
+from dhc_triangulation.estimator import StampedHistory, pan_from_joint_state, stamp_ns, yaw_of
+from dhc_triangulation.estimator import image_to_array
 
-from .estimator_setup import build_estimator, priors_from_bundle, priors_from_estimates, resolve_params
+from .estimator_setup import (build_estimator, calibration_difference, calibration_from_camera_info,
+                              priors_from_bundle, priors_from_estimates, resolve_run_params)
+from .topics import DEFAULT_TOPICS, TopicMap, collect, select_robot, topics_of_type
 
-#: Topic suffixes under a robot namespace (``/<robot>/<suffix>``).
-TOPICS = {
-    "left": "stereo/left/image_raw",
-    "right": "stereo/right/image_raw",
-    "pose": "mocap/pose",
-    "joints": "joint_states",
-    "observations": "landmarks/observations",
-    "estimates": "landmarks/estimates",
-}
+#: Topic suffixes under a robot namespace (``/<robot>/<suffix>``), the defaults of :class:`TopicMap`.
+TOPICS = DEFAULT_TOPICS
 _KIND_OF_SUFFIX = {v: k for k, v in TOPICS.items()}
 
 
@@ -46,6 +48,24 @@ def split_topic(topic):
     if len(parts) == 2 and parts[1] in _KIND_OF_SUFFIX:
         return parts[0], _KIND_OF_SUFFIX[parts[1]]
     return None
+
+
+def image_array(msg):
+    """BGR uint8 array ``(H, W, 3)`` of a decoded ``Image`` or ``CompressedImage`` (PNG, JPEG, ...).
+
+    Raises
+    ------
+    ValueError
+        Unsupported encoding, inconsistent size, or compressed data that does not decode.
+    """
+    if hasattr(msg, "encoding"):
+        return image_to_array(msg)
+    import cv2
+    data = np.frombuffer(bytes(np.asarray(msg.data, dtype=np.uint8).ravel()), dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    if img is None:
+        raise ValueError(f"compressed image ({msg.format!r}, {data.size} bytes) does not decode")
+    return np.ascontiguousarray(img)
 
 
 def quaternion_matrix(q):
@@ -104,6 +124,11 @@ class ReplayResult:
     damage: list = dataclasses.field(default_factory=list)
     wall_s: float = 0.0
     fuse_s: float = 0.0
+    namespace: str = ""
+    topics: dict = dataclasses.field(default_factory=dict)
+    camera_source: str = ""
+    warnings: list = dataclasses.field(default_factory=list)
+    pair_differences: list = dataclasses.field(default_factory=list)
 
     @property
     def observations_per_s(self):
@@ -148,39 +173,9 @@ class ReplayResult:
             "damage": [d.as_dict() for d in self.damage],
             "wall_s": self.wall_s, "fuse_s": self.fuse_s,
             "observations_per_s": self.observations_per_s,
+            "namespace": self.namespace, "topics": dict(self.topics), "camera_source": self.camera_source,
+            "warnings": list(self.warnings), "pair_differences": list(self.pair_differences),
         }
-
-
-class _Collected:
-    """Messages of every robot, by kind, in bag order (index = position in the bag)."""
-
-    def __init__(self):
-        self.by_robot = collections.defaultdict(lambda: collections.defaultdict(list))
-
-    def add(self, index, robot, kind, msg):
-        self.by_robot[robot][kind].append((index, msg))
-
-
-def _collect(reader):
-    col = _Collected()
-    for index, msg in enumerate(reader.messages()):
-        key = split_topic(msg.topic)
-        if key is not None:
-            col.add(index, key[0], key[1], msg)
-    return col
-
-
-def _choose_robot(col, robot):
-    robots = sorted(r for r, kinds in col.by_robot.items()
-                    if kinds.get("observations") or kinds.get("left") or kinds.get("estimates"))
-    if robot is not None:
-        if robot not in col.by_robot:
-            raise HardwareConfigError(f"robot: no topics of {robot!r} in the bag (robots: {robots or 'none'})")
-        return robot
-    if len(robots) != 1:
-        raise HardwareConfigError(f"robot: the bag has {'no robot' if not robots else 'robots ' + str(robots)}; "
-                                  f"choose one with --robot")
-    return robots[0]
 
 
 class _Decoder:
@@ -255,21 +250,23 @@ class _Pacer:
 
 
 def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, rate="max",
-               observations_only=False, pose_lookup="stamp", sleep=time.sleep):
+               observations_only=False, pose_lookup="stamp", sleep=time.sleep, namespace=None,
+               topic_map=None, pan_joint=None, run_dir=None, camera="auto"):
     """Replay one robot of a bag through its LandmarkEstimator.
 
     Parameters
     ----------
     bag : path-like
-        Bag directory or ``.mcap`` file.
+        Bag directory or storage file (``.mcap``, ``.db3``, optionally ``.zstd``).
     robot : str, optional
-        Robot namespace (default: the only robot in the bag).
+        Robot name: params file ``<robot>__triangulation_kf.yaml``, observer id and, unless
+        ``namespace`` is given, the namespace of its topics (default: the only robot in the bag).
     bundle : path-like, optional
         Policy bundle for the priors (default: the params' ``bundle_path``, else a
         prior-only estimates message in the bag).
     params_file : path-like, optional
         ``triangulation_kf`` parameters (default: ``RUN_DIR/params/<robot>__triangulation_kf.yaml``
-        next to the bag, else the node defaults).
+        of ``run_dir`` or next to the bag, else the node defaults, with a warning).
     overrides : dict, optional
         Parameter values that win over the file.
     rate : {"max", "recorded"}
@@ -280,6 +277,17 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
         pair's stamp) among every sample of the bag ("stamp": what the node had received
         by then, since samples stamped before an image were published before it), or only
         among the samples the recorder received before the pair ("recorded").
+    namespace : str, optional
+        Namespace of the robot's topics (``""``: none; default ``/<robot>``).
+    topic_map : TopicMap, optional
+        Topic names of the inputs (relative to the namespace, or absolute).
+    pan_joint : str, optional
+        Name of the pan joint in ``joint_states`` (default: the parameters' ``pan_joint``).
+    run_dir : path-like, optional
+        Run directory with ``params/`` (default: the one the bag is in).
+    camera : {"auto", "params", "bag"}
+        Camera of the images: ``auto`` = the parameters' calibration when a params file or
+        ``calibration_dir`` gives one, else the bag's ``camera_info``; ``params``; ``bag``.
 
     Returns
     -------
@@ -288,33 +296,48 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
     Raises
     ------
     BagFormatError
-        No such bag / no MCAP file.
+        No such bag / no storage file.
     HardwareConfigError
         No robot / nothing to replay / bad parameters or priors.
     """
     if pose_lookup not in ("stamp", "recorded"):
         raise HardwareConfigError(f"pose_lookup: {pose_lookup!r} is not 'stamp' or 'recorded'")
+    if camera not in ("auto", "params", "bag"):
+        raise HardwareConfigError(f"camera: {camera!r} is not 'auto', 'params' or 'bag'")
     pacer = _Pacer(rate, sleep)
     t_start = time.perf_counter()
     reader = BagReader(bag)
-    col = _collect(reader)
-    robot = _choose_robot(col, robot)
-    kinds = col.by_robot[robot]
+    by_topic = collect(reader)
+    sel = select_robot(by_topic, robot, namespace, topic_map)
+    kinds = sel.kinds
     has_images = bool(kinds.get("left")) and bool(kinds.get("right"))
     if has_images and not observations_only:
         mode = "images"
     elif kinds.get("observations"):
         mode = "observations"
     else:
-        raise HardwareConfigError(f"robot {robot}: no image pairs or observations in the bag")
-    result = ReplayResult(str(bag), robot, mode, "", "", {}, None)
+        missing = [sel.topics[k] for k in ("left", "right", "observations") if not kinds.get(k)]
+        raise HardwareConfigError(f"robot {sel.robot}: no image pairs or observations in the bag (no messages on "
+                                  f"{', '.join(missing)}; image topics in the bag: "
+                                  f"{topics_of_type(by_topic, 'sensor_msgs/msg/Image') or 'none'})")
+    result = ReplayResult(str(bag), sel.robot, mode, "", "", {}, None, namespace=sel.namespace,
+                          topics={k: v for k, v in sel.topics.items() if kinds.get(k)})
     decode = _Decoder(reader, result)
-    params, result.params_source = resolve_params(bag, robot, params_file, overrides)
+    rp = resolve_run_params(bag, sel.robot, params_file, overrides, run_dir)
+    params, result.params_source = rp.params, rp.source
+    result.warnings += rp.warnings
+    if pan_joint:
+        params["pan_joint"] = pan_joint
     priors = _priors(bundle, params, kinds.get("estimates", []), decode)
     result.priors_source = priors.source
-    setup = build_estimator(params, priors, with_pipeline=(mode == "images"))
+    calibration = None
+    if mode == "images":
+        calibration, result.camera_source = _camera(params, rp.path is not None, kinds, decode, camera,
+                                                    result.warnings, sel.topics)
+    setup = build_estimator(params, priors, with_pipeline=(mode == "images"), calibration=calibration)
     t_fuse = time.perf_counter()
     if mode == "images":
+        _check_inputs(kinds, decode, params["pan_joint"], sel.topics, by_topic, result.warnings)
         _replay_images(setup, kinds, decode, result, pacer, pose_lookup)
     else:
         for _, raw in kinds["observations"]:
@@ -328,38 +351,151 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
     result.rejected = dict(setup.estimator.rejections)
     result.estimates = estimates_of_estimator(setup.estimator)
     result.recorded = _last_estimates(kinds.get("estimates", []), decode)
+    if result.fused == 0:
+        why = f"; skipped pairs: {dict(sorted(result.skipped.items()))}" if result.skipped else ""
+        rej = f"; rejected: {dict(sorted(result.rejected.items()))}" if result.rejected else ""
+        result.warnings.append(f"0 observations fused ({result.pairs} pairs processed{why}{rej})")
     result.messages_read = reader.messages_read
     result.damage = list(reader.damage)
     result.wall_s = time.perf_counter() - t_start
     return result
 
 
+def _first(kinds, kind, decode):
+    for _, raw in kinds.get(kind, []):
+        msg = decode(raw)
+        if msg is not None:
+            return msg
+    return None
+
+
+def _camera(params, have_params_file, kinds, decode, choice, warnings, topics):
+    """The calibration to use (None: the parameters') and a description of it."""
+    from dhc_hardware.errors import HardwareError
+    from dhc_hardware.factory import stereo_calibration
+    left, right = _first(kinds, "left_info", decode), _first(kinds, "right_info", decode)
+    bag_cal, bag_err = None, ""
+    if left is not None and right is not None:
+        try:
+            bag_cal = calibration_from_camera_info(left, right, f"{topics['left_info']} / {topics['right_info']}")
+        except (HardwareError, ValueError) as exc:
+            bag_err = f"the bag's camera_info is not usable: {exc}"
+    else:
+        bag_err = f"no camera_info in the bag ({topics['left_info']}, {topics['right_info']})"
+    params_given = have_params_file or bool(params.get("calibration_dir"))
+    if choice == "bag" or (choice == "auto" and not params_given):
+        if bag_cal is not None:
+            return bag_cal, f"camera_info of the bag ({topics['left_info']}, {topics['right_info']})"
+        if choice == "bag":
+            raise HardwareConfigError(f"camera: {bag_err}")
+        warnings.append(f"{bag_err}: the default camera of the node's parameters is used "
+                        f"({params['ideal_width']}x{params['ideal_height']} px, {params['ideal_fov_deg']} deg, "
+                        f"downsample {params['downsample']})")
+        return None, "node default parameters (ideal camera)"
+    own = stereo_calibration(params)
+    what = f"calibration_dir {params['calibration_dir']}" if params.get("calibration_dir") else \
+        "ideal camera of the parameters"
+    if bag_cal is not None:
+        diff = calibration_difference(own, bag_cal)
+        if diff:
+            warnings.append(f"the bag's camera_info disagrees with the parameters' camera ({what}): {diff} "
+                            f"(bag vs parameters); the parameters are used (--camera bag uses the bag's)")
+    return None, what
+
+
+def _check_inputs(kinds, decode, pan_joint, topics, by_topic, warnings):
+    """Warn about inputs that make every pair unusable, naming the cause."""
+    if not kinds.get("pose"):
+        warnings.append(f"no messages on {topics['pose']} (pose topics in the bag: "
+                        f"{topics_of_type(by_topic, 'geometry_msgs/msg/PoseStamped') or 'none'}; map with --pose)")
+    if not kinds.get("joints"):
+        warnings.append(f"no messages on {topics['joints']} (joint_states topics in the bag: "
+                        f"{topics_of_type(by_topic, 'sensor_msgs/msg/JointState') or 'none'}; map with --joint-states)")
+        return
+    names = set()
+    for _, raw in kinds["joints"]:
+        msg = decode(raw)
+        if msg is None:
+            continue
+        if pan_from_joint_state(msg.name, msg.position, pan_joint) is not None:
+            return
+        names.update(str(n) for n in msg.name)
+    warnings.append(f"{topics['joints']}: no joint named {pan_joint!r} (joints: {sorted(names)}); "
+                    f"name the pan joint with --pan-joint")
+
+
 def _pose_value(msg):
     return msg.pose.position.x, msg.pose.position.y, yaw_of(msg.pose.orientation)
-
-
-def _pan_value(msg):
-    return float(msg.position[0]) if len(msg.position) else None
 
 
 def _replay_images(setup, kinds, decode, result, pacer, pose_lookup):
     """Feed poses, pan angles and images into the node's stamped histories; process each pair."""
     skipped = collections.Counter()
-    for key, left, right, pose, pan in image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup):
+    fused_at = {}
+    skipped_at = {}
+    for key, left, right, pose, pan in image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup,
+                                                   skipped_at=skipped_at):
         out = setup.estimator.process_pair(left, right, pose, pan, key)
         result.pairs += 1
         result.fused += len(out.fused)
+        fused_at[key] = sorted(f.color for f in out.fused)
     result.skipped = dict(skipped)
+    result.pair_differences = _pair_differences(kinds, decode, fused_at, skipped_at)
 
 
-def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp"):
+def _pair_differences(kinds, decode, fused_at, skipped_at):
+    """Pairs whose fused observations differ from the recorded ``landmarks/observations``, and why."""
+    if not kinds.get("observations"):
+        return []
+    recorded = collections.defaultdict(list)
+    for _, raw in kinds["observations"]:
+        msg = decode(raw)
+        if msg is not None:
+            recorded[stamp_ns(msg.header)].append(str(msg.color))
+    first_est = min((raw.log_time_ns for _, raw in kinds.get("estimates", [])), default=None)
+    first_obs_log = min((raw.log_time_ns for _, raw in kinds["observations"]), default=None)
+    pair_log = {}
+    for kind in ("left", "right"):
+        for _, raw in kinds.get(kind, []):
+            msg = decode(raw)
+            if msg is not None:
+                t = stamp_ns(msg.header)
+                pair_log[t] = max(pair_log.get(t, 0), raw.log_time_ns)
+    out = []
+    for stamp in sorted(set(fused_at) | set(recorded) | set(skipped_at)):
+        mine, theirs = fused_at.get(stamp, []), sorted(recorded.get(stamp, []))
+        if mine == theirs:
+            continue
+        t_log = pair_log.get(stamp)
+        if stamp in skipped_at and theirs:
+            why = f"the replay skipped the pair ({skipped_at[stamp]}) but the robot fused it"
+        elif theirs and stamp not in pair_log:
+            why = "the robot fused a pair whose images are not in the bag"
+        elif mine and not theirs and first_est is not None and t_log is not None and t_log < first_est:
+            why = (f"the pair was recorded {(first_est - t_log) * 1e-9:.2f} s before the robot's first "
+                   f"landmarks/estimates: its triangulation_kf was not running yet")
+        elif mine and not theirs and first_obs_log is not None and t_log is not None and t_log < first_obs_log:
+            why = ("recorded before the first landmarks/observations message: the recorder may have "
+                   "subscribed to the observations late")
+        elif mine and not theirs:
+            why = "the robot fused nothing from this pair (it did not receive it, or its inputs were late)"
+        else:
+            why = "the replay and the robot fused different balls (a different pose, pan or filter state)"
+        out.append({"stamp_ns": int(stamp), "replayed": mine, "recorded": theirs, "reason": why})
+    return out
+
+
+def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None):
     """The usable image pairs of one robot, as the node would have processed them.
 
-    Feeds the mocap poses and pan angles into stamped histories (every sample by stamp,
-    or in bag order for ``pose_lookup="recorded"``), pairs left/right images by stamp, and
-    skips (counting the reason in ``skipped``) pairs without a pose (``no_pose``), pairs
-    imaged while the rig moved (``rig_moving``), malformed images (``bad_image``) and
-    unpaired images (``unpaired_image``). Rectifies when the calibration needs it.
+    Feeds the mocap poses and pan angles (the ``pan_joint`` entry of ``joint_states``, by
+    name) into stamped histories (every sample by stamp, or in bag order for
+    ``pose_lookup="recorded"``), pairs left/right images by stamp, and skips (counting the
+    reason in ``skipped``, and by stamp in ``skipped_at``) the pairs the node would not
+    have used: no pose stamped at or after the pair within the node's ``input_wait_s``
+    (``inputs_late``, judged by the bag's receive times), no pose (``no_pose``), imaged
+    while the rig moved (``rig_moving``), malformed images (``bad_image``) and unpaired
+    images (``unpaired_image``). Rectifies when the calibration needs it.
 
     Yields
     ------
@@ -367,25 +503,40 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp"):
         Rectified BGR arrays, ``(x m, y m, yaw rad)`` and the pan angle (rad).
     """
     from dhc_hardware.camera.base import StereoFrame
+    skipped_at = {} if skipped_at is None else skipped_at
+    joint = setup.params.get("pan_joint", "pan_joint")
+    wait_ns = float(setup.params.get("input_wait_s", math.inf)) * 1e9
     poses, pans = StampedHistory(), StampedHistory()
-    events = [(i, "pose", raw) for i, raw in kinds.get("pose", [])] + \
-             [(i, "joints", raw) for i, raw in kinds.get("joints", [])]
+    arrivals = {"pose": [], "joints": []}         # (stamp, receive time) of every usable sample
+    rows = []
+    for kind in ("pose", "joints"):
+        for _, raw in kinds.get(kind, []):
+            msg = decode(raw)
+            if msg is None:
+                continue
+            value = _pose_value(msg) if kind == "pose" else pan_from_joint_state(msg.name, msg.position, joint)
+            if value is not None:
+                rows.append((stamp_ns(msg.header), kind, value, raw.log_time_ns))
+                arrivals[kind].append((stamp_ns(msg.header), raw.log_time_ns))
+    ready_at = {k: _first_arrival_at_or_after(v) for k, v in arrivals.items()}
+    bag_end = max((raw.log_time_ns for rows_ in kinds.values() for _, raw in rows_), default=0)
+    events = []
     if pose_lookup == "stamp":
         # every sample of the bag, in stamp order, whenever the recorder received it
         poses.horizon_ns = pans.horizon_ns = math.inf
-        rows = []
-        for _, kind, raw in events:
-            msg = decode(raw)
-            value = None if msg is None else (_pose_value if kind == "pose" else _pan_value)(msg)
-            if value is not None:
-                rows.append((stamp_ns(msg.header), kind, value))
-        for t, kind, value in sorted(rows, key=lambda r: r[0]):
+        for t, kind, value, _ in sorted(rows, key=lambda r: r[0]):
             (poses if kind == "pose" else pans).add(t, value)
-        events = []
+    else:
+        events = [(i, kind, raw) for kind in ("pose", "joints") for i, raw in kinds.get(kind, [])]
     events += [(i, 0, raw) for i, raw in kinds.get("left", [])] + [(i, 1, raw) for i, raw in kinds.get("right", [])]
     events.sort(key=lambda e: e[0])
     pending = {}
     cam = setup.camera
+
+    def skip(reason, key):
+        skipped[reason] += 1
+        skipped_at[key] = reason
+
     for index, kind, raw in events:
         msg = decode(raw)
         if msg is None:
@@ -394,23 +545,31 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp"):
             poses.add(stamp_ns(msg.header), _pose_value(msg))
             continue
         if kind == "joints":
-            value = _pan_value(msg)
+            value = pan_from_joint_state(msg.name, msg.position, joint)
             if value is not None:
                 pans.add(stamp_ns(msg.header), value)
             continue
         key = stamp_ns(msg.header)
-        pair = pending.setdefault(key, [None, None])
+        pair = pending.setdefault(key, [None, None, 0])
         pair[kind] = msg
+        pair[2] = max(pair[2], raw.log_time_ns)
         if pair[0] is None or pair[1] is None:
             continue
         del pending[key]
         pacer.wait(raw.log_time_ns)
+        # the node waits (input_wait_s) for a pose and a pan stamped at or after the pair;
+        # a bag that ends within that wait says nothing: the node had them after it ended
+        late = [k for k in ("pose", "joints") if arrivals[k] and ready_at[k](key) - pair[2] > wait_ns
+                and not (ready_at[k](key) == math.inf and bag_end - pair[2] <= wait_ns)]
+        if late:
+            skip("inputs_late", key)
+            continue
         pose, pan = poses.at(key), pans.at(key)
         if pose is None or pan is None:
-            skipped["no_pose"] += 1
+            skip("no_pose", key)
             continue
         if setup.motion_limits.check(poses, pans, key) is not None:
-            skipped["rig_moving"] += 1
+            skip("rig_moving", key)
             continue
         try:
             left, right = image_array(pair[0]), image_array(pair[1])
@@ -418,10 +577,24 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp"):
                 raise ValueError(f"image size {left.shape[:2]} / {right.shape[:2]} != calibration "
                                  f"{(cam.height, cam.width)}")
         except ValueError:
-            skipped["bad_image"] += 1
+            skip("bad_image", key)
             continue
         if setup.needs_rectify:
             left, right = setup.calibration.rectify(StereoFrame(left, right, 0, 0, 0))
         yield key, left, right, pose, pan
     if pending:
         skipped["unpaired_image"] += len(pending)
+
+
+def _first_arrival_at_or_after(samples):
+    """``f(stamp)``: earliest receive time (ns) of a sample stamped at or after ``stamp`` (inf: none)."""
+    import bisect
+    rows = sorted(samples)
+    stamps = [t for t, _ in rows]
+    suffix_min = [math.inf] * (len(rows) + 1)
+    for k in range(len(rows) - 1, -1, -1):
+        suffix_min[k] = min(suffix_min[k + 1], rows[k][1])
+
+    def f(stamp):
+        return suffix_min[bisect.bisect_left(stamps, stamp)]
+    return f

@@ -82,15 +82,77 @@ def load_params_file(path, node=NODE_NAME):
     raise HardwareConfigError(f"params file {path}: no parameters of node {node!r}")
 
 
-def run_params_file(bag_path, robot):
-    """``RUN_DIR/params/<robot>__triangulation_kf.yaml`` next to a bag, or None."""
+#: triangulation_kf parameters that name files or directories (relative: to the run directory).
+PATH_PARAMETERS = ("bundle_path", "bias_file", "calibration_dir")
+
+
+def run_dirs_of(bag_path):
+    """Candidate run directories of a bag: the bag directory's parent, then the bag directory."""
     bag = pathlib.Path(bag_path).resolve()
     bag_dir = bag if bag.is_dir() else bag.parent
-    for run_dir in (bag_dir.parent, bag_dir):
-        candidate = run_dir / "params" / f"{robot}__{NODE_NAME}.yaml"
+    return [bag_dir.parent, bag_dir]
+
+
+def run_params_file(bag_path, robot, run_dir=None):
+    """``RUN_DIR/params/<robot>__triangulation_kf.yaml`` (of ``run_dir``, else next to a bag), or None."""
+    dirs = [pathlib.Path(run_dir).resolve()] if run_dir is not None else run_dirs_of(bag_path)
+    for d in dirs:
+        candidate = d / "params" / f"{robot}__{NODE_NAME}.yaml"
         if candidate.is_file():
             return candidate
     return None
+
+
+def params_candidates(bag_path, run_dir=None):
+    """Every ``*__triangulation_kf.yaml`` of the run directories (for error messages)."""
+    dirs = [pathlib.Path(run_dir).resolve()] if run_dir is not None else run_dirs_of(bag_path)
+    out = []
+    for d in dirs:
+        out += sorted((d / "params").glob(f"*__{NODE_NAME}.yaml")) if (d / "params").is_dir() else []
+    return out
+
+
+def run_dir_of_params(path):
+    """The run directory of a params file: the parent of its ``params/`` directory, else its directory."""
+    path = pathlib.Path(path).resolve()
+    return path.parent.parent if path.parent.name == "params" else path.parent
+
+
+def resolve_paths(params, run_dir):
+    """Resolve the path parameters of ``params`` (in place) against ``run_dir``.
+
+    A relative path is taken relative to the run directory (what the launcher writes). An
+    absolute path that does not exist is looked for inside ``run_dir`` by its trailing
+    components (a run directory that was moved); the rebased path is used and reported.
+
+    Returns
+    -------
+    list of str
+        Warnings (rebased or missing paths).
+    """
+    warnings = []
+    run_dir = pathlib.Path(run_dir)
+    for name in PATH_PARAMETERS:
+        value = params.get(name)
+        if not value:
+            continue
+        path = pathlib.Path(str(value))
+        if not path.is_absolute():
+            params[name] = str(run_dir / path)
+            continue
+        if path.exists():
+            continue
+        parts = path.parts[1:]
+        for k in range(len(parts)):
+            candidate = run_dir.joinpath(*parts[k:])
+            if candidate.exists():
+                params[name] = str(candidate)
+                warnings.append(f"{name}: {path} does not exist; using {candidate} (the run directory was moved?)")
+                break
+        else:
+            if name != "bundle_path":        # priors then come from the bag; the result says so
+                warnings.append(f"{name}: {path} does not exist (and nothing of that name is in {run_dir})")
+    return warnings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,20 +217,49 @@ def priors_from_estimates(msg, where="bag"):
 from dhc_triangulation.estimator import EstimatorSetup, build_estimator  # noqa: E402,F401
 
 
-def resolve_params(bag_path, robot, params_file=None, overrides=None):
-    """Node defaults <- run params file (or ``params_file``) <- ``overrides``.
+@dataclasses.dataclass
+class ResolvedParams:
+    """Parameters of a replay and where they came from."""
+
+    params: dict
+    source: str
+    path: object = None               # the params file read, or None (node defaults)
+    warnings: list = dataclasses.field(default_factory=list)
+
+
+def resolve_run_params(bag_path, robot, params_file=None, overrides=None, run_dir=None):
+    """Node defaults <- params file <- ``overrides``, with path parameters resolved.
+
+    The params file is ``params_file``, else ``RUN_DIR/params/<robot>__triangulation_kf.yaml``
+    of ``run_dir`` (or of the run directory the bag is in). Without one, the node defaults
+    are used and a warning names where it was looked for and which robots' files exist.
 
     Returns
     -------
-    (dict, str)
-        Parameters and a description of where they came from.
+    ResolvedParams
+
+    Raises
+    ------
+    HardwareConfigError
+        Unreadable params file, or an override that is not a parameter of the node.
     """
     params = node_parameter_defaults()
     source = "node defaults"
-    path = pathlib.Path(params_file) if params_file else run_params_file(bag_path, robot)
+    warnings = []
+    path = pathlib.Path(params_file) if params_file else run_params_file(bag_path, robot, run_dir)
     if path is not None:
         params.update(load_params_file(path))
         source = str(path)
+        warnings += resolve_paths(params, run_dir if run_dir is not None and not params_file
+                                  else run_dir_of_params(path))
+    else:
+        where = ([str(pathlib.Path(run_dir).resolve() / "params")] if run_dir is not None
+                 else [str(d / "params") for d in run_dirs_of(bag_path)])
+        others = [c.name.split("__")[0] for c in params_candidates(bag_path, run_dir)]
+        warnings.append(f"no params file {robot}__{NODE_NAME}.yaml for robot {robot!r} (looked in "
+                        f"{', '.join(where)}): the node's default parameters are used"
+                        + (f"; the run has params of {others} (choose with --robot, or give --params)"
+                           if others else "; give --params or --run-dir"))
     if overrides:
         unknown = set(overrides) - set(params)
         if unknown:
@@ -177,4 +268,40 @@ def resolve_params(bag_path, robot, params_file=None, overrides=None):
         source += " + command-line overrides"
     if not params.get("robot_id") or (path is None and "robot_id" not in (overrides or {})):
         params["robot_id"] = robot
-    return params, source
+    return ResolvedParams(params, source, path, warnings)
+
+
+def resolve_params(bag_path, robot, params_file=None, overrides=None):
+    """Node defaults <- run params file (or ``params_file``) <- ``overrides``.
+
+    Returns
+    -------
+    (dict, str)
+        Parameters and a description of where they came from (see :func:`resolve_run_params`).
+    """
+    res = resolve_run_params(bag_path, robot, params_file, overrides)
+    return res.params, res.source
+
+
+def calibration_from_camera_info(left, right, source):
+    """StereoCalibration of two decoded ``CameraInfo`` messages (already at the image size)."""
+    from dhc_hardware.camera.calibration import StereoCalibration
+    return StereoCalibration.from_camera_info(left, right, source)
+
+
+def calibration_difference(a, b):
+    """Why two calibrations are not the same camera (``""`` if they agree to 1e-9 relative)."""
+    if tuple(a.size) != tuple(b.size):
+        return f"image size {tuple(b.size)} vs {tuple(a.size)} px"
+    out = []
+    for name in ("P1", "P2", "K1", "K2", "R1", "R2"):
+        x, y = np.asarray(getattr(a, name), float), np.asarray(getattr(b, name), float)
+        if not np.allclose(x, y, rtol=1e-9, atol=1e-9):
+            out.append(f"{name} {np.round(y.ravel(), 4).tolist()} vs {np.round(x.ravel(), 4).tolist()}")
+    for name in ("D1", "D2"):
+        x, y = np.asarray(getattr(a, name), float).ravel(), np.asarray(getattr(b, name), float).ravel()
+        n = max(x.size, y.size)
+        x, y = np.pad(x, (0, n - x.size)), np.pad(y, (0, n - y.size))
+        if not np.allclose(x, y, rtol=1e-9, atol=1e-9):
+            out.append(f"{name} {np.round(y, 5).tolist()} vs {np.round(x, 5).tolist()}")
+    return "; ".join(out)

@@ -26,7 +26,8 @@ import yaml
 from dhc_hardware.errors import HardwareConfigError
 
 from .bag_reader import BagFormatError, BagReader
-from .engine import _choose_robot, _collect, _Decoder, _Pacer, ReplayResult, image_pairs
+from .engine import _Decoder, _Pacer, ReplayResult, image_pairs
+from .topics import collect, select_robot
 from .estimator_setup import LandmarkPriors, build_estimator, resolve_params
 
 logger = logging.getLogger(__name__)
@@ -111,9 +112,8 @@ def training_set_from_bag(bag, truth, robot=None, params_file=None, overrides=No
     """
     from dhc_hardware.vision.training import TrainingSet
     reader = BagReader(bag)
-    col = _collect(reader)
-    robot = _choose_robot(col, robot)
-    kinds = col.by_robot[robot]
+    sel = select_robot(collect(reader), robot)
+    robot, kinds = sel.robot, sel.kinds
     if not (kinds.get("left") and kinds.get("right")):
         raise HardwareConfigError(f"robot {robot}: no image pairs in the bag")
     params, source = resolve_params(bag, robot, params_file, overrides)

@@ -201,7 +201,7 @@ def _estimator_kwargs(params):
             "rig_tilt_sigma_rad": params.get("rig_tilt_sigma_rad", 0.0)}
 
 
-def build_estimator(params, priors, with_pipeline=True):
+def build_estimator(params, priors, with_pipeline=True, calibration=None):
     """The LandmarkEstimator of a ``triangulation_kf`` node with parameters ``params``.
 
     Used by the node itself and by ``dhc-replay``, so a replay fuses exactly as the robot did.
@@ -216,6 +216,10 @@ def build_estimator(params, priors, with_pipeline=True):
     with_pipeline : bool
         Build the image pipeline (calibration, bias model); False for observation-only
         replay, which needs only the filters and the gate.
+    calibration : dhc_hardware.camera.calibration.StereoCalibration, optional
+        The (downsampled) pair of the images; default from ``params``
+        (``dhc_hardware.factory.stereo_calibration``). ``dhc-replay`` passes the camera
+        of a bag's ``camera_info``.
 
     Returns
     -------
@@ -235,7 +239,8 @@ def build_estimator(params, priors, with_pipeline=True):
     from dhc_hardware.vision.measurement import MeasurementPipeline
     from dhc_hardware.vision.rig import RigMount
     from planner_core import stereo
-    calibration = stereo_calibration(params)
+    if calibration is None:
+        calibration = stereo_calibration(params)
     camera = calibration.rectified_camera(min_disparity_px=params["min_disparity_px"])
     if params["bias_file"]:
         bias = BiasModel.load(params["bias_file"])
@@ -373,6 +378,22 @@ class MotionLimits:
         if not moved:
             return None
         return Rejected("rig_moving", f"{', '.join(moved)} in the {self.window_s * 1000:.0f} ms before the image")
+
+
+def pan_from_joint_state(names, positions, joint):
+    """The pan angle of a ``sensor_msgs/JointState`` (rad), taken by joint name; None if absent.
+
+    The entry named ``joint``; a message without names and with a single position is
+    that joint (a bare servo). Wheel joints listed before it are never taken.
+    """
+    names = list(names)
+    if joint in names:
+        k = names.index(joint)
+    elif not names and len(positions) == 1:
+        k = 0
+    else:
+        return None
+    return float(positions[k]) if k < len(positions) else None
 
 
 def stamp_ns(header):

@@ -29,7 +29,8 @@ from sensor_msgs.msg import Image, JointState
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, StereoObservation
 from dhc_ros_util import IMAGES, RELIABLE, declare_parameters, run_node
-from dhc_triangulation.estimator import Rejected, StampedHistory, build_estimator, image_to_array, stamp_ns, yaw_of
+from dhc_triangulation.estimator import (Rejected, StampedHistory, build_estimator, image_to_array,
+                                         pan_from_joint_state, stamp_ns, yaw_of)
 
 PARAMETERS = {
     "robot_id": ("r1", "this robot's name (recorded as the observer)"),
@@ -96,15 +97,9 @@ class TriangulationKf(Node):
         self._drain()
 
     def _on_joints(self, msg):
-        names = list(msg.name)
-        if self.p["pan_joint"] in names:
-            k = names.index(self.p["pan_joint"])
-        elif not names and len(msg.position) == 1:
-            k = 0                               # an unnamed single joint is the pan
-        else:
-            return
-        if k < len(msg.position):
-            self.pans.add(stamp_ns(msg.header), float(msg.position[k]))
+        pan = pan_from_joint_state(msg.name, msg.position, self.p["pan_joint"])
+        if pan is not None:
+            self.pans.add(stamp_ns(msg.header), pan)
             self._drain()
 
     def _drain(self):
