@@ -36,6 +36,13 @@ def _typestore(reader):
     return ts
 
 
+def _deserialize(ts, data, msgtype):
+    """rosbags deserialization that, like rosbag2 readers, ignores rclpy's trailing padding."""
+    msgdef = ts.get_msgdef(msgtype)
+    value, _ = msgdef.deserialize_cdr_le(data[4:], 0, msgdef.cls, ts)
+    return value
+
+
 def rewrite(src, dst, storage="mcap", compression=None, rename=None, drop=(), transform=None, camera_info=None):
     """Copy bag ``src`` to ``dst`` with rosbags' Writer.
 
@@ -73,7 +80,7 @@ def rewrite(src, dst, storage="mcap", compression=None, rename=None, drop=(), tr
                 continue
             msgtype, data = m.msgtype, m.data
             if transform is not None:
-                out = transform(m.topic, msgtype, ts.deserialize_cdr(data, msgtype), ts)
+                out = transform(m.topic, msgtype, _deserialize(ts, data, msgtype), ts)
                 if out is None:
                     continue
                 msgtype, msg = out
@@ -138,7 +145,7 @@ def test_demo_bag_images_mode(demo, capsys):
     ("mcap", CompressionMode.FILE), ("mcap", CompressionMode.MESSAGE), ("mcap", CompressionMode.STORAGE)])
 def test_storage_plugins_and_compression(demo, tmp_path, storage, compression, capsys):
     run, bag, est = demo
-    target = run.parent / f"bag_{storage}_{compression.name.lower() if compression else 'plain'}"
+    target = run / f"bag_{storage}_{compression.name.lower() if compression else 'plain'}"
     shutil.rmtree(target, ignore_errors=True)
     rewrite(bag, target, storage=storage, compression=compression)
     reader = BagReader(target)

@@ -11,6 +11,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
   <exec_depend>dhc_recorder</exec_depend>
+  <exec_depend>dhc_visualization</exec_depend>
   <exec_depend>dhc_ros_util</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

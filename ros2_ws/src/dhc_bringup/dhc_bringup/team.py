@@ -45,7 +45,7 @@ LIFECYCLE_MANAGER = ("dhc_lifecycle_manager", "lifecycle_manager")
 MANAGED_NODES = ("create_driver", "servo_driver")
 
 _TOP_KEYS = {"name", "scenario", "bundle", "use_fake_hardware", "parameters", "robots",
-             "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager"}
+             "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager", "foxglove"}
 _ROBOT_KEYS = {"name", "start_pose", "parameters"}
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
@@ -83,6 +83,7 @@ class TeamSpec:
     ros_domain_id: int | None
     record: bool = False
     lifecycle_manager: bool = False
+    foxglove: dict | None = None   # {"host", "port"} of foxglove_bridge, None = off
 
     @property
     def robot_names(self):
@@ -169,6 +170,7 @@ def load_team(path):
     record = doc.get("record", False)
     if not isinstance(record, bool):
         raise TeamFileError("record", "must be true or false")
+    foxglove = _foxglove_key(doc.get("foxglove", False))
     managed = doc.get("lifecycle_manager", False)
     if not isinstance(managed, bool):
         raise TeamFileError("lifecycle_manager", "must be true or false")
@@ -208,7 +210,23 @@ def load_team(path):
                     bundle=bundle, use_fake_hardware=fake, parameter_files=pfiles,
                     robots=tuple(robots), comm_range_m=None if comm is None else float(comm),
                     fake_world=copy.deepcopy(fw), ros_domain_id=dom, record=record,
-                    lifecycle_manager=managed)
+                    lifecycle_manager=managed, foxglove=foxglove)
+
+
+def _foxglove_key(value):
+    """Team file ``foxglove``: false (default), true (127.0.0.1:8765) or {host, port}."""
+    if value is False or value is None:
+        return None
+    if value is True:
+        value = {}
+    if not isinstance(value, dict) or set(value) - {"host", "port"}:
+        raise TeamFileError("foxglove", "must be true, false or a mapping with host and/or port")
+    host, port = value.get("host", "127.0.0.1"), value.get("port", 8765)
+    if not isinstance(host, str) or not host:
+        raise TeamFileError("foxglove.host", "must be an address such as 127.0.0.1 or 0.0.0.0")
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise TeamFileError("foxglove.port", "must be a port number 0..65535 (0 = any free port)")
+    return {"host": host, "port": port}
 
 
 def _load_parameter_file(path, field):
@@ -282,6 +300,12 @@ def node_specs(team, bundle_path, run_dir, extra=None):
             if exe == LIFECYCLE_MANAGER[1]:
                 params.setdefault("node_names", list(MANAGED_NODES))
             specs.append(NodeSpec(package, exe, exe, f"/{robot.name}", params))
+    if team.foxglove is not None:
+        from dhc_visualization.launch_spec import bridge_parameters
+        specs.append(NodeSpec("dhc_visualization", "mission_markers", "mission_markers", "/",
+                              {"robot_names": names, "bundle_path": str(bundle_path)}))
+        specs.append(NodeSpec("dhc_visualization", "foxglove_bridge", "foxglove_bridge", "/",
+                              bridge_parameters(names, team.use_fake_hardware, **team.foxglove)))
     return specs
 
 

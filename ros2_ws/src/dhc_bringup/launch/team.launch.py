@@ -60,12 +60,14 @@ def team_specs(args):
         specs.append(team_mod.NodeSpec(RECORDER_NODE[0], RECORDER_NODE[1], RECORDER_NODE[1], "/",
                                        recorder_parameters(run_dir, "bag", timestamp=True,
                                                            robot_names=team.robot_names)))
-    if _flag(args["visualize"], "visualize"):
+    if _flag(args["visualize"], "visualize") and not any(s.executable == "mission_markers" for s in specs):
         specs.append(team_mod.NodeSpec("dhc_visualization", "mission_markers", "mission_markers", "/",
                                        {"robot_names": team.robot_names, "bundle_path": str(bundle)}))
-    if _flag(args["foxglove"], "foxglove"):
+    if _flag(args["foxglove"], "foxglove") and not any(s.executable == "foxglove_bridge" for s in specs):
+        from dhc_visualization.launch_spec import bridge_parameters
         specs.append(team_mod.NodeSpec("dhc_visualization", "foxglove_bridge", "foxglove_bridge", "/",
-                                       {"host": "0.0.0.0", "port": int(args["foxglove_port"])}))
+                                       bridge_parameters(team.robot_names, team.use_fake_hardware, "0.0.0.0",
+                                                         int(args["foxglove_port"]))))
     return specs, run_dir
 
 
