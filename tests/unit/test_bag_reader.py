@@ -90,7 +90,7 @@ def test_not_an_mcap_file_and_empty_bags(tmp_path):
     assert reader.damage == [Damage(str(not_mcap), 0, 0, "bad_magic", reader.damage[0].detail)]
     empty = tmp_path / "empty_bag"
     empty.mkdir()
-    with pytest.raises(BagFormatError, match="no .mcap"):
+    with pytest.raises(BagFormatError, match=r"no storage file \(.mcap or .db3"):
         BagReader(empty)
     with pytest.raises(BagFormatError, match="no such file"):
         BagReader(tmp_path / "nope")

@@ -170,7 +170,11 @@ def _check_node(node, spec, run_dir):
     assert pfile == pathlib.Path(run_dir).resolve() / "params" / f"{stem}.yaml"
     doc = yaml.safe_load(pfile.read_text())
     fq = f"{spec.namespace.rstrip('/')}/{spec.name}"
-    assert doc == {fq: {"ros__parameters": yaml.safe_load(yaml.safe_dump(spec.parameters))}}
+    # paths inside the run are written relative to it, and the node runs in the run directory
+    from dhc_bringup.team import run_relative_parameters
+    want = run_relative_parameters(spec.parameters, run_dir)
+    assert doc == {fq: {"ros__parameters": yaml.safe_load(yaml.safe_dump(want))}}
+    assert kw["cwd"] == str(pathlib.Path(run_dir).resolve())
 
 
 def test_team_launch_starts_what_the_launcher_starts(team_file, tmp_path, monkeypatch):
@@ -194,11 +198,15 @@ def test_team_launch_options(team_file, tmp_path, monkeypatch):
         assert (INSTALL / pkg / "lib" / pkg / exe).is_file()
     rec = yaml.safe_load(pathlib.Path(by_exe["bag_recorder"].kwargs["parameters"][0]).read_text())
     out = pathlib.Path(rec["/bag_recorder"]["ros__parameters"]["output_dir"])
-    assert out.parent == run_dir.resolve() and out.name.startswith("bag_")
+    assert out.parent == pathlib.Path(".") and out.name.startswith("bag_")     # relative to the run
+    assert by_exe["bag_recorder"].kwargs["cwd"] == str(run_dir.resolve())
     mk = yaml.safe_load(pathlib.Path(by_exe["mission_markers"].kwargs["parameters"][0]).read_text())
     assert mk["/mission_markers"]["ros__parameters"]["robot_names"] == ["r1", "r2"]
     fox = yaml.safe_load(pathlib.Path(by_exe["foxglove_bridge"].kwargs["parameters"][0]).read_text())
     assert fox["/foxglove_bridge"]["ros__parameters"]["port"] == 9001
+    expected = fox["/foxglove_bridge"]["ros__parameters"]["expected_topics"]
+    assert "/mission/markers visualization_msgs/msg/MarkerArray latched" in expected
+    assert "/r2/odom nav_msgs/msg/Odometry" in expected and not any("fake_world" in e for e in expected)
 
 
 def test_team_launch_robot_subset(team_file, tmp_path, monkeypatch):

@@ -54,6 +54,33 @@ def test_lifecycle_manager_option(tmp_path):
     assert all("autostart" not in s.parameters for s in plain)
 
 
+def test_foxglove_key_starts_the_bridge_and_the_markers(tmp_path):
+    assert team_mod.load_team(write(tmp_path, BASE, "off.yaml")).foxglove is None
+    for value, want in ((True, {"host": "127.0.0.1", "port": 8765}),
+                        ({"host": "0.0.0.0", "port": 9001}, {"host": "0.0.0.0", "port": 9001})):
+        team = team_mod.load_team(write(tmp_path, dict(BASE, foxglove=value)))
+        assert team.foxglove == want
+        specs = team_mod.node_specs(team, tmp_path / "bundle", tmp_path / "run")
+        by_exe = {s.executable: s for s in specs}
+        assert by_exe["mission_markers"].parameters["robot_names"] == ["r1", "r2"]
+        bridge = by_exe["foxglove_bridge"].parameters
+        assert bridge["host"] == want["host"] and bridge["port"] == want["port"]
+        # every team topic advertised at start, latched ones marked
+        assert "/r1/odom nav_msgs/msg/Odometry" in bridge["expected_topics"]
+        assert "/mission/markers visualization_msgs/msg/MarkerArray latched" in bridge["expected_topics"]
+        assert "/fake_world/landmarks dhc_interfaces/msg/LandmarkEstimateArray latched" in bridge["expected_topics"]
+        assert "/r2/auction/task dhc_interfaces/msg/NavigationTask latched" in bridge["expected_topics"]
+
+
+def test_params_file_paths_relative_to_the_run(tmp_path):
+    run = tmp_path / "run"
+    spec = team_mod.NodeSpec("pkg", "triangulation_kf", "triangulation_kf", "/r1",
+                             {"bundle_path": str(run / "bundle"), "bias_file": "/elsewhere/b.yaml", "x": 1})
+    path = team_mod.write_params_file(spec, run / "params" / "p.yaml", run_dir=run)
+    assert yaml.safe_load(path.read_text()) == {"/r1/triangulation_kf": {"ros__parameters": {
+        "bundle_path": "bundle", "bias_file": "/elsewhere/b.yaml", "x": 1}}}
+
+
 def test_params_file_has_ros2_layout(tmp_path):
     spec = team_mod.NodeSpec("pkg", "navigator", "navigator", "/r1", {"a": 1.5})
     path = team_mod.write_params_file(spec, tmp_path / "p.yaml")
@@ -66,6 +93,9 @@ def test_params_file_has_ros2_layout(tmp_path):
     ({"bundle": "x"}, "scenario"),                       # both scenario and bundle
     ({"use_fake_hardware": "yes"}, "use_fake_hardware"),
     ({"lifecycle_manager": "yes"}, "lifecycle_manager"),
+    ({"foxglove": "yes"}, "foxglove"),
+    ({"foxglove": {"port": 70000}}, "foxglove.port"),
+    ({"foxglove": {"host": ""}}, "foxglove.host"),
     ({"comm_range_m": -5}, "comm_range_m"),
     ({"parameters": ["missing.yaml"]}, "parameters[0]"),
     ({"robots": [{"name": "r1", "start_pose": [0, 0]}]}, "robots[0].start_pose"),

@@ -13,3 +13,5 @@ foxglove_bridge:
   discovery_period_s: 1.0
   # history depth of each forwarding subscription [messages]
   subscription_depth: 10
+  # 'TOPIC TYPE [latched]' entries advertised and subscribed at start, before any client or publisher; [''] = none
+  expected_topics: ['']
