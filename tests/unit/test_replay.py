@@ -60,7 +60,7 @@ def _stamp(msg, t_ns):
 
 
 def record_run(run_dir, images=True, observations=True, estimates=True, late_pose=False, swing=None,
-               params=None, relative=False):
+               params=None, relative=False, early=0):
     """Drive a real TriangulationKf through the stations; return (bag path, node estimator, counts).
 
     ``late_pose``: the pose and pan stamped at the capture reach the node before the
@@ -69,6 +69,8 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
     (its readings at -300 and -200 ms are 0.05 rad off the goal).
     ``params``: node parameters over NODE_PARAMS; ``relative``: the params file is written
     as the launcher writes it (paths inside the run relative) and the node runs in the run.
+    ``early``: pairs (with their poses) recorded 3 s apart before the node runs (the
+    recorder subscribed first): in the bag, never seen by the node.
     """
     import rclpy
     from dhc_bringup.team import NodeSpec, write_params_file
@@ -125,6 +127,29 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
                 topic, msg = out.pop(0)
                 emit(topic, msg)
 
+        for j in range(early):
+            t_cap = T0_NS - (early - j) * 3_000_000_000
+            log_ns[0] = t_cap - 400_000_000
+            (x, y, yaw), target = STATIONS[0]
+            pan = pan_towards(x, y, yaw, TRUTH[target])
+            for dt in (-300, -200, -100, 0):
+                ps = PoseStamped()
+                _stamp(ps, t_cap + dt * 1_000_000)
+                ps.pose.position.x, ps.pose.position.y = x, y
+                ps.pose.orientation.z, ps.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+                js = JointState()
+                _stamp(js, t_cap + dt * 1_000_000)
+                js.name, js.position = ["pan_joint"], [pan]
+                emit(f"/{ROBOT}/mocap/pose", ps)
+                emit(f"/{ROBOT}/joint_states", js)
+            for side, img in enumerate(renderer.render(node.estimator.rig_pose((x, y, yaw), pan))):
+                m = Image()
+                _stamp(m, t_cap)
+                m.height, m.width = img.shape[:2]
+                m.encoding, m.step = "bgr8", img.shape[1] * 3
+                m.data = img.tobytes()
+                emit(f"/{ROBOT}/stereo/{('left', 'right')[side]}/image_raw", m)
+        log_ns[0] = max(log_ns[0], T0_NS)
         node._publish_estimates()          # the 1 Hz timer before any pair: priors only
         flush_published()
         for k, ((x, y, yaw), target) in enumerate(STATIONS):
@@ -227,6 +252,29 @@ def test_pair_imaged_while_the_servo_swings_is_rejected_live_and_in_replay(tmp_p
     assert d["max_mean_diff_m"] == 0.0 and d["max_cov_diff_m2"] == 0.0
     _, _, still = record_run(tmp_path / "still")
     assert counts[f"/{ROBOT}/landmarks/observations"] < still[f"/{ROBOT}/landmarks/observations"]
+
+
+def test_pairs_recorded_before_the_robot_ran_are_named_and_skipped(tmp_path, ros_domain, capsys):
+    """The recorder had the cameras before triangulation_kf ran: those pairs never reached
+    the robot. Its prior-only estimates, recorded after them, prove it; the replay skips them."""
+    bag, est, counts = record_run(tmp_path / "run", early=2)
+    res = replay_bag(bag)
+    assert res.skipped == {"before_robot_ready": 2}
+    assert res.pairs == len(STATIONS) and res.matches_recorded(1e-9) and not res.pair_differences
+    assert replay_cli.main([str(bag)]) == 0
+    # without the rule they would be fused: the difference is named, pair by pair
+    from dhc_replay import engine
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(engine, "robot_ready_ns", lambda *a, **k: None)
+        res = replay_bag(bag)
+        assert not res.matches_recorded(1e-9)
+        assert len(res.pair_differences) == 2
+        for d in res.pair_differences:
+            assert d["recorded"] == [] and d["replayed"]
+            assert "before the robot's first landmarks/estimates" in d["reason"]
+        assert replay_cli.main([str(bag)]) == 1
+    out = capsys.readouterr().out
+    assert out.count("its triangulation_kf was not running yet") == 2
 
 
 def test_observations_only_replay_of_a_full_bag(run):

@@ -43,12 +43,14 @@ def _deserialize(ts, data, msgtype):
     return value
 
 
-def rewrite(src, dst, storage="mcap", compression=None, rename=None, drop=(), transform=None, camera_info=None):
+def rewrite(src, dst, storage="mcap", compression=None, rename=None, drop=(), transform=None, camera_info=None,
+            retime=None):
     """Copy bag ``src`` to ``dst`` with rosbags' Writer.
 
     rename(topic) -> new topic; drop: topics left out; transform(topic, msgtype, msg, ts)
     -> (msgtype, msg) or None (msg decoded with the rosbags typestore); camera_info:
-    (left dict, right dict) written once on the renamed ``stereo/*/camera_info`` topics.
+    (left dict, right dict) written once on the renamed ``stereo/*/camera_info`` topics;
+    retime(topic, log_time_ns) -> the receive time written.
     """
     reader = BagReader(src)
     msgs = list(reader.messages())
@@ -85,7 +87,8 @@ def rewrite(src, dst, storage="mcap", compression=None, rename=None, drop=(), tr
                     continue
                 msgtype, msg = out
                 data = ts.serialize_cdr(msg, msgtype)
-            writer.write(conn(rename(m.topic), msgtype), m.log_time_ns, data)
+            t = m.log_time_ns if retime is None else retime(m.topic, m.log_time_ns)
+            writer.write(conn(rename(m.topic), msgtype), t, data)
     return dst
 
 
@@ -137,6 +140,24 @@ def test_demo_bag_images_mode(demo, capsys):
     assert res.mode == "images" and not res.warnings and not res.pair_differences
     assert_reproduces(res, est)
     assert replay_cli.main([str(bag)]) == 0
+
+
+def test_pose_received_later_than_the_nodes_wait(demo, tmp_path, capsys):
+    """Poses received 5 s after the images: the node (input_wait_s 1 s) would have rejected
+    every pair (inputs_late); the replay does the same, and names each pair the robot fused."""
+    run, bag, est = demo
+    target = rewrite(bag, run / "bag_late_pose",
+                     retime=lambda t, log: log + 5_000_000_000 if t.endswith("mocap/pose") else log)
+    res = replay_bag(target)
+    assert res.skipped == {"inputs_late": len(STATIONS)} and res.fused == 0
+    reader = BagReader(bag)
+    fused_stamps = {reader.decode(m).header.stamp.sec * 10 ** 9 + reader.decode(m).header.stamp.nanosec
+                    for m in reader.messages({f"/{ROBOT}/landmarks/observations"})}
+    assert sorted(d["stamp_ns"] for d in res.pair_differences) == sorted(fused_stamps) and len(fused_stamps) >= 6
+    assert all("skipped the pair (inputs_late) but the robot fused it" in d["reason"] for d in res.pair_differences)
+    res = replay_bag(target, overrides={"input_wait_s": 10.0})       # a node that waited longer
+    assert not res.skipped
+    assert_reproduces(res, est)
 
 
 # ----------------------------------------------------------------------------- storage and compression

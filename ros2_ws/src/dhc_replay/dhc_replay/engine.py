@@ -433,14 +433,39 @@ def _replay_images(setup, kinds, decode, result, pacer, pose_lookup):
     skipped = collections.Counter()
     fused_at = {}
     skipped_at = {}
+    ready_ns = robot_ready_ns(kinds, decode, setup.params)
     for key, left, right, pose, pan in image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup,
-                                                   skipped_at=skipped_at):
+                                                   skipped_at=skipped_at, robot_ready_ns=ready_ns):
         out = setup.estimator.process_pair(left, right, pose, pan, key)
         result.pairs += 1
         result.fused += len(out.fused)
         fused_at[key] = sorted(f.color for f in out.fused)
     result.skipped = dict(skipped)
     result.pair_differences = _pair_differences(kinds, decode, fused_at, skipped_at)
+
+
+def robot_ready_ns(kinds, decode, params, margin_s=1.0):
+    """Receive time (ns) before which the robot had fused nothing from any pair, or None.
+
+    The node publishes its estimates at 1 Hz from its start. The last recorded message in
+    which every filter still holds only its prior (``n_observations == 0``) proves that
+    the robot had fused no observation by then; a pair it processed completes at most
+    ``input_wait_s`` before it is decided, so every pair recorded more than
+    ``input_wait_s + margin_s`` before that message was fused by nothing on the robot
+    (it was captured before the robot's ``triangulation_kf`` ran or had matched the
+    cameras). The replay skips those (``before_robot_ready``).
+    """
+    last = None
+    for _, raw in kinds.get("estimates", []):
+        msg = decode(raw)
+        if msg is None or not len(msg.estimates):
+            continue
+        if any(int(e.n_observations) for e in msg.estimates):
+            break
+        last = raw.log_time_ns
+    if last is None:
+        return None
+    return last - int((float(params.get("input_wait_s", 1.0)) + margin_s) * 1e9)
 
 
 def _pair_differences(kinds, decode, fused_at, skipped_at):
@@ -485,7 +510,7 @@ def _pair_differences(kinds, decode, fused_at, skipped_at):
     return out
 
 
-def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None):
+def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None, robot_ready_ns=None):
     """The usable image pairs of one robot, as the node would have processed them.
 
     Feeds the mocap poses and pan angles (the ``pan_joint`` entry of ``joint_states``, by
@@ -495,7 +520,9 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
     have used: no pose stamped at or after the pair within the node's ``input_wait_s``
     (``inputs_late``, judged by the bag's receive times), no pose (``no_pose``), imaged
     while the rig moved (``rig_moving``), malformed images (``bad_image``) and unpaired
-    images (``unpaired_image``). Rectifies when the calibration needs it.
+    images (``unpaired_image``), and the pairs completed before ``robot_ready_ns``
+    (receive time, ns; :func:`robot_ready_ns`) that the robot provably fused nothing from
+    (``before_robot_ready``). Rectifies when the calibration needs it.
 
     Yields
     ------
@@ -557,6 +584,9 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
             continue
         del pending[key]
         pacer.wait(raw.log_time_ns)
+        if robot_ready_ns is not None and pair[2] < robot_ready_ns:
+            skip("before_robot_ready", key)
+            continue
         # the node waits (input_wait_s) for a pose and a pan stamped at or after the pair;
         # a bag that ends within that wait says nothing: the node had them after it ended
         late = [k for k in ("pose", "joints") if arrivals[k] and ready_at[k](key) - pair[2] > wait_ns
