@@ -143,21 +143,40 @@ def test_demo_bag_images_mode(demo, capsys):
 
 
 def test_pose_received_later_than_the_nodes_wait(demo, tmp_path, capsys):
-    """Poses received 5 s after the images: the node (input_wait_s 1 s) would have rejected
-    every pair (inputs_late); the replay does the same, and names each pair the robot fused."""
+    """Poses received by the recorder 5 s after the images: the decision is taken from the
+    stamps (what the node waited for), not from the recorder's receive times."""
     run, bag, est = demo
     target = rewrite(bag, run / "bag_late_pose",
                      retime=lambda t, log: log + 5_000_000_000 if t.endswith("mocap/pose") else log)
     res = replay_bag(target)
-    assert res.skipped == {"inputs_late": len(STATIONS)} and res.fused == 0
-    reader = BagReader(bag)
-    fused_stamps = {reader.decode(m).header.stamp.sec * 10 ** 9 + reader.decode(m).header.stamp.nanosec
-                    for m in reader.messages({f"/{ROBOT}/landmarks/observations"})}
-    assert sorted(d["stamp_ns"] for d in res.pair_differences) == sorted(fused_stamps) and len(fused_stamps) >= 6
-    assert all("skipped the pair (inputs_late) but the robot fused it" in d["reason"] for d in res.pair_differences)
-    res = replay_bag(target, overrides={"input_wait_s": 10.0})       # a node that waited longer
-    assert not res.skipped
+    assert not res.skipped and not res.pair_differences
     assert_reproduces(res, est)
+
+
+def test_inputs_missing_from_the_bag_are_named(demo, tmp_path, capsys):
+    """The recorder missed the last station's joint_states (the robot had them): the replay
+    cannot decide that pair like the node (inputs_late) and names it."""
+    from test_replay import T0_NS
+    run, bag, est = demo
+    last = T0_NS + len(STATIONS) * 1_000_000_000
+
+    def drop(topic, msgtype, msg, ts):
+        if msgtype == "sensor_msgs/msg/JointState" and msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec \
+                >= last - 300_000_000:
+            return None
+        return msgtype, msg
+    end = max(m.log_time_ns for m in BagReader(bag).messages() if m.topic.endswith("image_raw"))
+    # the bag goes on for 3 s after the last pair (the robot's last estimates)
+    target = rewrite(bag, run / "bag_no_last_pan", transform=drop,
+                     retime=lambda t, log: log + 3_000_000_000 if log > end else log)
+    res = replay_bag(target)
+    assert res.skipped == {"inputs_late": 1}
+    (d,) = res.pair_differences
+    assert d["stamp_ns"] == last and d["recorded"] and not d["replayed"]
+    assert "no joint_states pan stamped at or after the pair in the bag" in d["reason"]
+    assert "the recorder missed messages" in d["reason"]
+    assert replay_cli.main([str(target)]) == 1
+    assert f"pair {last // 10 ** 9}.000000000: replay fused nothing" in capsys.readouterr().out
 
 
 # ----------------------------------------------------------------------------- storage and compression

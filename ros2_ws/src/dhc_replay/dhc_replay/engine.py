@@ -434,14 +434,22 @@ def _replay_images(setup, kinds, decode, result, pacer, pose_lookup):
     fused_at = {}
     skipped_at = {}
     ready_ns = robot_ready_ns(kinds, decode, setup.params)
+    delays = {}
+    fused_by_robot = set()
+    for _, raw in kinds.get("observations", []):
+        msg = decode(raw)
+        if msg is not None:
+            fused_by_robot.add(stamp_ns(msg.header))
     for key, left, right, pose, pan in image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup,
-                                                   skipped_at=skipped_at, robot_ready_ns=ready_ns):
+                                                   skipped_at=skipped_at, robot_ready_ns=ready_ns,
+                                                   input_delays=delays, fused_by_robot=fused_by_robot):
         out = setup.estimator.process_pair(left, right, pose, pan, key)
         result.pairs += 1
         result.fused += len(out.fused)
         fused_at[key] = sorted(f.color for f in out.fused)
     result.skipped = dict(skipped)
-    result.pair_differences = _pair_differences(kinds, decode, fused_at, skipped_at)
+    result.pair_differences = _pair_differences(kinds, decode, fused_at, skipped_at, delays,
+                                                float(setup.params.get("input_wait_s", math.inf)) * 1e9)
 
 
 def robot_ready_ns(kinds, decode, params, margin_s=1.0):
@@ -468,7 +476,7 @@ def robot_ready_ns(kinds, decode, params, margin_s=1.0):
     return last - int((float(params.get("input_wait_s", 1.0)) + margin_s) * 1e9)
 
 
-def _pair_differences(kinds, decode, fused_at, skipped_at):
+def _pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns=math.inf):
     """Pairs whose fused observations differ from the recorded ``landmarks/observations``, and why."""
     if not kinds.get("observations"):
         return []
@@ -493,7 +501,9 @@ def _pair_differences(kinds, decode, fused_at, skipped_at):
             continue
         t_log = pair_log.get(stamp)
         if stamp in skipped_at and theirs:
-            why = f"the replay skipped the pair ({skipped_at[stamp]}) but the robot fused it"
+            why = f"the replay skipped the pair ({skipped_at[stamp]}) but the robot fused it" + (
+                ": the bag lacks inputs the robot received (the recorder missed messages)"
+                if skipped_at[stamp].startswith("inputs_late") else "")
         elif theirs and stamp not in pair_log:
             why = "the robot fused a pair whose images are not in the bag"
         elif mine and not theirs and first_est is not None and t_log is not None and t_log < first_est:
@@ -502,6 +512,10 @@ def _pair_differences(kinds, decode, fused_at, skipped_at):
         elif mine and not theirs and first_obs_log is not None and t_log is not None and t_log < first_obs_log:
             why = ("recorded before the first landmarks/observations message: the recorder may have "
                    "subscribed to the observations late")
+        elif mine and not theirs and stamp in delay_at and delay_at[stamp] > wait_ns:
+            why = (f"the pose / pan stamped at or after the pair reached the recorder "
+                   f"{delay_at[stamp] * 1e-9:.2f} s after its images (input_wait_s {wait_ns * 1e-9:g} s): the "
+                   f"robot probably gave up waiting (inputs_late)")
         elif mine and not theirs:
             why = "the robot fused nothing from this pair (it did not receive it, or its inputs were late)"
         else:
@@ -510,19 +524,22 @@ def _pair_differences(kinds, decode, fused_at, skipped_at):
     return out
 
 
-def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None, robot_ready_ns=None):
+def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None, robot_ready_ns=None,
+                input_delays=None, fused_by_robot=()):
     """The usable image pairs of one robot, as the node would have processed them.
 
     Feeds the mocap poses and pan angles (the ``pan_joint`` entry of ``joint_states``, by
     name) into stamped histories (every sample by stamp, or in bag order for
     ``pose_lookup="recorded"``), pairs left/right images by stamp, and skips (counting the
     reason in ``skipped``, and by stamp in ``skipped_at``) the pairs the node would not
-    have used: no pose stamped at or after the pair within the node's ``input_wait_s``
-    (``inputs_late``, judged by the bag's receive times), no pose (``no_pose``), imaged
+    have used: no pose or pan stamped at or after the pair in the rest of a bag that goes
+    on for longer than the node's ``input_wait_s`` (``inputs_late``; a late arrival is
+    not judged, the recorder's receive times are not the node's), no pose (``no_pose``), imaged
     while the rig moved (``rig_moving``), malformed images (``bad_image``) and unpaired
     images (``unpaired_image``), and the pairs completed before ``robot_ready_ns``
     (receive time, ns; :func:`robot_ready_ns`) that the robot provably fused nothing from
-    (``before_robot_ready``). Rectifies when the calibration needs it.
+    (``before_robot_ready``; never a pair in ``fused_by_robot``, the stamps of its
+    recorded observations). Rectifies when the calibration needs it.
 
     Yields
     ------
@@ -584,15 +601,24 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
             continue
         del pending[key]
         pacer.wait(raw.log_time_ns)
-        if robot_ready_ns is not None and pair[2] < robot_ready_ns:
+        if input_delays is not None:
+            input_delays[key] = max((ready_at[k](key) - pair[2] for k in ("pose", "joints") if arrivals[k]),
+                                    default=0)
+        if robot_ready_ns is not None and pair[2] < robot_ready_ns and key not in fused_by_robot:
             skip("before_robot_ready", key)
             continue
-        # the node waits (input_wait_s) for a pose and a pan stamped at or after the pair;
-        # a bag that ends within that wait says nothing: the node had them after it ended
-        late = [k for k in ("pose", "joints") if arrivals[k] and ready_at[k](key) - pair[2] > wait_ns
-                and not (ready_at[k](key) == math.inf and bag_end - pair[2] <= wait_ns)]
+        # The node waits (input_wait_s) for a pose and a pan stamped at or after the pair.
+        # Only their absence is decidable from the bag: the recorder's receive times lag
+        # the node's by an unknown amount under load, so a late arrival is not judged here
+        # (a pair that differs for that reason is named by _pair_differences).
+        late = [k for k in ("pose", "joints") if arrivals[k] and ready_at[k](key) == math.inf
+                and bag_end - pair[2] > wait_ns]
         if late:
+            newest = {"pose": poses, "joints": pans}
             skip("inputs_late", key)
+            skipped_at[key] = "inputs_late: " + "; ".join(
+                f"no {k if k != 'joints' else 'joint_states pan'} stamped at or after the pair in the bag "
+                f"(the newest is {(key - (newest[k].newest_stamp() or key)) * 1e-9:.2f} s older)" for k in late)
             continue
         pose, pan = poses.at(key), pans.at(key)
         if pose is None or pan is None:
