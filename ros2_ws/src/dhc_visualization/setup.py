@@ -11,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml", "README.md"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -23,5 +23,6 @@ setup(
     entry_points={"console_scripts": [
         "mission_markers = dhc_visualization.mission_markers_node:main",
         "foxglove_bridge = dhc_visualization.foxglove_bridge_node:main",
+        "dhc-foxglove-layout = dhc_visualization.foxglove_layout:main",
     ]},
 )
