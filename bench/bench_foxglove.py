@@ -121,22 +121,28 @@ def _measure(threads, load, tmp):
         client = FoxgloveClient(port)
         client.wait_channels(topics, 30)
         client.subscribe(topics)
+        import struct
         got = dict.fromkeys(topics, 0)
+        window = [0, 0]
 
         def count(topic, stamp, payload):
-            if topic in got:
+            # every load message starts with a std_msgs/Header stamped when it was published
+            sec, nsec = struct.unpack_from("<iI", payload, 4)
+            if topic in got and window[0] <= sec * 10 ** 9 + nsec < window[1]:
                 got[topic] += 1
             return False
         client.poll(2.0, count)                   # settle
-        got = dict.fromkeys(topics, 0)
+        now = load.node.get_clock().now().nanoseconds
+        window[:] = [now, now + int(PHASE_S * 1e9)]
         sent0 = dict(load.sent)
         c0, t0 = sum(ps.cpu_times()[:2]), time.monotonic()
         client.poll(PHASE_S, count)
         wall = time.monotonic() - t0
         busy_cpu = (sum(ps.cpu_times()[:2]) - c0) / wall
         sent = {t: (load.sent[t] - sent0[t]) / wall for t in topics}
+        client.poll(3.0, count)                   # messages of the window still in flight
         client.close()
-        rate = {t: got[t] / wall for t in topics}
+        rate = {t: got[t] / PHASE_S for t in topics}
         pose = "/r1/mocap/pose"
         return {"cpu_idle_pct": 100 * idle_cpu, "cpu_client_pct": 100 * busy_cpu,
                 "pose_published_hz": sent[pose], "pose_delivered_hz": rate[pose],
