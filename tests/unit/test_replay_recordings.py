@@ -275,6 +275,9 @@ def test_no_namespace(demo, tmp_path, capsys):
     assert not res.warnings
     assert_reproduces(res, est)
     assert replay_cli.main([str(target), "--robot", ROBOT, "--namespace", ""]) == 0
+    res = replay_bag(target)              # found at the root; named by the robot_id it recorded
+    assert res.robot == ROBOT and res.namespace == "" and not res.warnings
+    assert_reproduces(res, est)
 
 
 def test_camera_topics_and_mocap_from_another_node(demo, tmp_path, capsys):

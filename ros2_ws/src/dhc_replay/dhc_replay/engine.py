@@ -323,6 +323,15 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
     result = ReplayResult(str(bag), sel.robot, mode, "", "", {}, None, namespace=sel.namespace,
                           topics={k: v for k, v in sel.topics.items() if kinds.get(k)})
     decode = _Decoder(reader, result)
+    if not sel.robot:                      # no namespace and no --robot: the name the robot recorded
+        for kind in ("estimates", "observations"):
+            msg = _first(kinds, kind, decode)
+            if msg is not None and str(msg.robot_id):
+                sel.robot = result.robot = str(msg.robot_id)
+                break
+        else:
+            raise HardwareConfigError("robot: the topics have no namespace and the bag records no robot_id; "
+                                      "name the robot with --robot")
     rp = resolve_run_params(bag, sel.robot, params_file, overrides, run_dir)
     params, result.params_source = rp.params, rp.source
     result.warnings += rp.warnings
