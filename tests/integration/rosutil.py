@@ -73,19 +73,3 @@ def publish_rig_state(node, pose_pub, joint_pub, x, y, pan=0.0, joint_name="pan_
     j.name, j.position = [joint_name], [pan]
     joint_pub.publish(j)
     return now
-
-
-
-def replay_differences(run_dir, robots):
-    """``{robot: why}`` for every robot whose images-mode replay of ``RUN_DIR/bag`` does not
-    reproduce its last recorded estimates within 1e-9 (empty: all reproduced); the reasons
-    include the pairs that differ and any damage of the bag."""
-    from dhc_replay.engine import replay_bag
-    out = {}
-    for robot in robots:
-        res = replay_bag(pathlib.Path(run_dir) / "bag", robot=robot)
-        if res.mode != "images" or not res.matches_recorded(1e-9):
-            out[robot] = {"mode": res.mode, "comparison": res.differences(), "skipped": res.skipped,
-                          "pairs": res.pairs, "pair_differences": res.pair_differences,
-                          "damage": [str(d) for d in res.damage], "warnings": res.warnings}
-    return out

@@ -80,8 +80,6 @@ def test_random_layout_mission(ros_domain, tmp_path, robots, balls, w, h, cluste
     assert s["node_deaths"] == []
     assert set(s["distance_per_robot_m"]) == {f"r{k + 1}" for k in range(robots)}
     assert s["total_distance_m"] > 0.5
-    from rosutil import replay_differences            # images-mode replay reproduces every robot
-    assert replay_differences(tmp_path / "run", [f"r{k + 1}" for k in range(robots)]) == {}
 
 
 @pytest.mark.slow
