@@ -11,6 +11,9 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>irobot_create_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

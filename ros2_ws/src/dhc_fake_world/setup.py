@@ -19,5 +19,6 @@ setup(
     maintainer_email="dhc-maintainers@example.com",
     description="Fake-hardware world: simulated Creates and servos on ptys, ground-truth landmarks, motion-capture poses.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["fake_world = dhc_fake_world.fake_world_node:main"]},
+    entry_points={"console_scripts": ["fake_world = dhc_fake_world.fake_world_node:main",
+                                  "fake_create3 = dhc_fake_world.fake_create3_node:main"]},
 )

@@ -30,5 +30,7 @@ navigator:
   repulsion_distance_m: 0.06       # the workspaces' inner ring is 0.30 m from the ball
 create_driver:
   max_speed_mps: 0.3
+create3_bridge:                    # robots with base: create3 (Create 3 / TurtleBot 4)
+  max_speed_mps: 0.3               # the Create 3 itself stops at 0.306
 servo_driver:
   profile_velocity_rad_s: 3.0

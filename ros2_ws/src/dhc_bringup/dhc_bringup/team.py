@@ -16,8 +16,14 @@ Example::
     robots:
       - name: r1
         start_pose: [0.0, -1.2, 1.5708]   # x [m], y [m], yaw [rad] in the map frame
+        base: create2                     # create2 (default) | create1 | create3
         parameters:                       # per-node overrides
           triangulation_kf: {pixel_covariance: P_r1}
+
+The robot base selects the driver node: ``create2`` and ``create1`` run ``create_driver``
+(serial Open Interface; its ``model`` parameter is set from the base), ``create3`` (also a
+TurtleBot 4) runs ``create3_bridge`` in its place, which talks to the robot's own ROS 2
+topics. The rest of the robot's nodes are the same for every base.
 """
 import copy
 import dataclasses
@@ -28,7 +34,14 @@ import re
 
 import yaml
 
-#: (package, executable) of every per-robot node, in start order.
+#: Robot bases a team file may name, and the driver node each one runs.
+BASES = ("create2", "create1", "create3")
+DEFAULT_BASE = "create2"
+BASE_NODES = {"create2": ("dhc_create_driver", "create_driver"),
+              "create1": ("dhc_create_driver", "create_driver"),
+              "create3": ("dhc_create3_bridge", "create3_bridge")}
+#: (package, executable) of every per-robot node, in start order; the first (the base
+#: driver) is replaced by the robot's base node (:data:`BASE_NODES`).
 ROBOT_NODES = (
     ("dhc_create_driver", "create_driver"),
     ("dhc_servo_driver", "servo_driver"),
@@ -46,7 +59,7 @@ MANAGED_NODES = ("create_driver", "servo_driver")
 
 _TOP_KEYS = {"name", "scenario", "bundle", "use_fake_hardware", "parameters", "robots",
              "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager"}
-_ROBOT_KEYS = {"name", "start_pose", "parameters"}
+_ROBOT_KEYS = {"name", "start_pose", "parameters", "base"}
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -65,6 +78,17 @@ class RobotSpec:
     name: str
     start_pose: tuple          # (x m, y m, yaw rad)
     parameters: dict           # node name -> {param: value}
+    base: str = DEFAULT_BASE   # one of BASES
+    base_given: bool = False   # the team file named the base (else the default)
+
+    @property
+    def base_node(self):
+        """(package, executable) of this robot's base driver node."""
+        return BASE_NODES[self.base]
+
+    def robot_nodes(self):
+        """(package, executable) of this robot's nodes, in start order."""
+        return (self.base_node,) + ROBOT_NODES[1:]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,8 +182,9 @@ def load_team(path):
     if not isinstance(pfiles, list):
         raise TeamFileError("parameters", "must be a list of parameter files")
     pfiles = tuple(_resolve(base, f, f"parameters[{i}]") for i, f in enumerate(pfiles))
+    file_model = None
     for i, f in enumerate(pfiles):
-        _load_parameter_file(f, f"parameters[{i}]")
+        file_model = _load_parameter_file(f, f"parameters[{i}]").get("create_driver", {}).get("model", file_model)
     comm = doc.get("comm_range_m")
     if comm is not None and not (isinstance(comm, (int, float)) and comm > 0 and math.isfinite(comm)):
         raise TeamFileError("comm_range_m", "must be a positive number of metres")
@@ -199,11 +224,28 @@ def load_team(path):
         params = r.get("parameters", {}) or {}
         if not isinstance(params, dict) or not all(isinstance(v, dict) for v in params.values()):
             raise TeamFileError(f"{field}.parameters", "must map node names to parameter mappings")
-        valid_nodes = {exe for _, exe in ROBOT_NODES} | {LIFECYCLE_MANAGER[1]}
+        base = r.get("base", DEFAULT_BASE)
+        if base not in BASES:
+            raise TeamFileError(f"{field}.base", f"must be one of {', '.join(BASES)}, got {base!r}")
+        valid_nodes = {exe for _, exe in ROBOT_NODES} | {LIFECYCLE_MANAGER[1], BASE_NODES["create3"][1]}
         for node in params:
             if node not in valid_nodes:
                 raise TeamFileError(f"{field}.parameters.{node}", f"unknown node (one of {sorted(valid_nodes)})")
-        robots.append(RobotSpec(name, tuple(float(v) for v in pose), copy.deepcopy(params)))
+        other = "create_driver" if base == "create3" else "create3_bridge"
+        if other in params:
+            raise TeamFileError(f"{field}.parameters.{other}",
+                                f"a base: {base} robot runs {BASE_NODES[base][1]}, not {other}")
+        model = params.get("create_driver", {}).get("model", file_model)
+        if model == "create3":
+            raise TeamFileError(f"{field}.parameters.create_driver.model" if "model" in params.get(
+                "create_driver", {}) else "parameters", "a Create 3 has no serial Open Interface: give the robot "
+                "'base: create3' (create3_bridge) instead of create_driver model create3")
+        if base != "create3" and "base" in r and model is not None and model != base:
+            raise TeamFileError(f"{field}.base", f"base {base} conflicts with create_driver.model {model}")
+        if "base" not in r and model in ("create1", "create2"):
+            base = model                     # old team files: the model parameter names the base
+        robots.append(RobotSpec(name, tuple(float(v) for v in pose), copy.deepcopy(params), base,
+                                "base" in r))
     return TeamSpec(path=path, name=str(doc.get("name", path.stem)), scenario=scenario,
                     bundle=bundle, use_fake_hardware=fake, parameter_files=pfiles,
                     robots=tuple(robots), comm_range_m=None if comm is None else float(comm),
@@ -266,9 +308,14 @@ def node_specs(team, bundle_path, run_dir, extra=None):
             "device_dir": str(run_dir / "dev"),
             "truth_path": str(run_dir / "world_truth.json"),
         })
+        if any(r.base != DEFAULT_BASE or r.base_given for r in team.robots):
+            wparams["robot_models"] = ["" if r.base == "create3" else r.base for r in team.robots]
+            wparams["create3_namespaces"] = [create3_namespace(team, files, r) if r.base == "create3" else ""
+                                             for r in team.robots]
         specs.append(NodeSpec(WORLD_NODE[0], WORLD_NODE[1], WORLD_NODE[1], "/", wparams))
-    robot_nodes = ROBOT_NODES + ((LIFECYCLE_MANAGER,) if team.lifecycle_manager else ())
     for robot in team.robots:
+        robot_nodes = robot.robot_nodes() + ((LIFECYCLE_MANAGER,) if team.lifecycle_manager else ())
+        managed = tuple(robot.base_node[1] if n == "create_driver" else n for n in MANAGED_NODES)
         for package, exe in robot_nodes:
             params = {}
             for f in files:
@@ -277,10 +324,10 @@ def node_specs(team, bundle_path, run_dir, extra=None):
             params.update(_mission_parameters(team, robot, exe, bundle_path, run_dir, names))
             if extra and exe in extra:
                 params.update(extra[exe])
-            if team.lifecycle_manager and exe in MANAGED_NODES:
+            if team.lifecycle_manager and exe in managed:
                 params["autostart"] = False
             if exe == LIFECYCLE_MANAGER[1]:
-                params.setdefault("node_names", list(MANAGED_NODES))
+                params.setdefault("node_names", list(managed))
             specs.append(NodeSpec(package, exe, exe, f"/{robot.name}", params))
     return specs
 
@@ -291,9 +338,13 @@ def _mission_parameters(team, robot, exe, bundle_path, run_dir, names):
     dev = run_dir / "dev"
     if exe == "create_driver":
         p = dict(common)
+        if robot.base_given:
+            p["model"] = robot.base
         if fake:
             p["port"] = str(dev / f"{robot.name}_create")
         return p
+    if exe == "create3_bridge":
+        return dict(common)
     if exe == "servo_driver":
         p = dict(common)
         if fake:
@@ -314,6 +365,16 @@ def _mission_parameters(team, robot, exe, bundle_path, run_dir, names):
             p["comm_range_m"] = team.comm_range_m
         return p
     return {}
+
+
+def create3_namespace(team, files, robot):
+    """Absolute namespace of a create3 robot's own topics (its create3_bridge's
+    ``robot_namespace``, default ``create3``, resolved under ``/<robot>``)."""
+    ns = "create3"
+    for f in files:
+        ns = f.get("create3_bridge", {}).get("robot_namespace", ns)
+    ns = str(robot.parameters.get("create3_bridge", {}).get("robot_namespace", ns)).rstrip("/") or "create3"
+    return ns if ns.startswith("/") else f"/{robot.name}/{ns}"
 
 
 def write_params_file(spec, path):

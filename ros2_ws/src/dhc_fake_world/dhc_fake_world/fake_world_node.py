@@ -1,7 +1,10 @@
 """``fake_world``: the physical world of fake-hardware mode.
 
-* one simulated iRobot Create per robot speaking the Open Interface on its own pty
-  (``<device_dir>/<robot>_create``) and one simulated Dynamixel pan servo
+* one simulated iRobot Create 2/1 per serial-base robot speaking the Open Interface on
+  its own pty (``<device_dir>/<robot>_create``), or, for a ``base: create3`` robot (its
+  entry of ``create3_namespaces`` not empty), a fake Create 3 behind the robot's own ROS
+  topics under that namespace (:mod:`dhc_fake_world.fake_create3_node`); and one
+  simulated Dynamixel pan servo
   (``<device_dir>/<robot>_servo``): the REAL ``create_driver`` / ``servo_driver`` nodes
   open these paths, so the real driver code runs against protocol-accurate simulators;
 * ground-truth landmarks sampled once from the bundle's priors (seeded), written to
@@ -15,7 +18,8 @@
 * fault injection for tests: ``/fake_world/fault`` (std_msgs/String
   ``"<robot> <fault> <value>"`` with fault in wheel_drop, cliff, bump, garbage, stall,
   unplug, replug, cut (value ``OPCODE/BYTES``: the link dies after that many bytes of the
-  next such command and comes back 0.5 s later) for the Create, and servo_brown_out
+  next such command and comes back 0.5 s later) for the Create; on a Create 3 robot
+  wheel_drop, cliff, bump, kidnap and stall / odom_stall (its odom goes silent); and servo_brown_out
   (value: boot time s), servo_unplug, servo_replug, servo_late (value: probability; the
   late replies come 0.1 s late) for the pan servo).
 """
@@ -45,7 +49,11 @@ PARAMETERS = {
     "mocap_rate_hz": (50.0, "motion-capture pose rate [Hz]"),
     "mocap_noise_m": (0.001, "motion-capture position noise, standard deviation [m]"),
     "mocap_noise_rad": (0.002, "motion-capture yaw noise, standard deviation [rad]"),
-    "create_model": ("create2", "simulated robot model: create2 or create1"),
+    "create_model": ("create2", "simulated robot model of the serial-base robots: create2 or create1"),
+    "robot_models": ([""], "per robot (same order as robot_names): create2 or create1, overriding "
+                           "create_model; '' or a shorter list = create_model"),
+    "create3_namespaces": ([""], "per robot (same order as robot_names): the namespace of its fake Create 3's "
+                                 "topics (e.g. /r2/create3), '' = a serial Create on a pty"),
     "servo_max_speed_rad_s": (4.8, "simulated servo speed limit [rad/s]"),
     "map_frame": ("map", "frame id of all world poses"),
 }
@@ -71,14 +79,25 @@ class FakeWorld(Node):
         dev = pathlib.Path(self.p["device_dir"])
         dev.mkdir(parents=True, exist_ok=True)
         self.rng = np.random.default_rng(int(self.p["seed"]))
-        self.creates, self.servos = {}, {}
+        self.creates, self.servos, self.create3s, self._create3_ifaces = {}, {}, {}, []
+        c3ns = _per_robot(self.p["create3_namespaces"], len(names), "create3_namespaces")
+        models = _per_robot(self.p["robot_models"], len(names), "robot_models")
         for k, (name, pose) in enumerate(zip(names, poses)):
-            self.creates[name] = CreateSimulator(model=self.p["create_model"], link_path=str(dev / f"{name}_create"),
-                                                 seed=int(self.p["seed"]) + k, pose=tuple(pose))
+            if c3ns[k]:
+                from dhc_hardware.create3.fake import FakeCreate3
+
+                from .fake_create3_node import FakeCreate3Interface
+                self.create3s[name] = self.creates[name] = FakeCreate3(tuple(pose))
+                self._create3_ifaces.append(FakeCreate3Interface(self, self.creates[name], c3ns[k]))
+            else:
+                self.creates[name] = CreateSimulator(model=models[k] or self.p["create_model"],
+                                                     link_path=str(dev / f"{name}_create"),
+                                                     seed=int(self.p["seed"]) + k, pose=tuple(pose))
             self.servos[name] = ServoSimulator(link_path=str(dev / f"{name}_servo"),
                                                max_speed_rad_s=float(self.p["servo_max_speed_rad_s"]),
                                                seed=int(self.p["seed"]) + 100 + k)
-            self.creates[name].start()
+            if name not in self.create3s:
+                self.creates[name].start()
             self.servos[name].start()
         self.get_logger().info(f"simulating {len(names)} robots; devices in {dev}")
         self.truth = self._make_truth()
@@ -160,6 +179,13 @@ class FakeWorld(Node):
             return
         robot, fault, value = parts
         sim, servo = self.creates[robot], self.servos[robot]
+        if robot in self.create3s and not fault.startswith("servo_"):
+            from .fake_create3_node import FAULTS, apply_fault
+            if not apply_fault(sim, fault, value):
+                self.get_logger().warning(f"fault {fault!r} does not apply to the Create 3 of {robot}; one of {FAULTS}")
+                return
+            self.get_logger().warning(f"injected fault: {robot} {fault} {value}")
+            return
         on = value.lower() in ("1", "true", "on")
 
         def cut():
@@ -191,11 +217,19 @@ class FakeWorld(Node):
         self.get_logger().warning(f"injected fault: {robot} {fault} {value}")
 
     def on_process_exit(self):
-        for sim in list(self.creates.values()) + list(self.servos.values()):
+        sims = [s for n, s in self.creates.items() if n not in self.create3s] + list(self.servos.values())
+        for sim in sims:
             try:
                 sim.stop()
             except Exception as exc:  # keep stopping the others
                 self.get_logger().error(f"simulator stop failed: {exc}")
+
+
+def _per_robot(values, n, name):
+    values = [str(v) for v in values]
+    if len(values) > n:
+        raise ValueError(f"{name} has {len(values)} entries for {n} robots")
+    return values + [""] * (n - len(values))
 
 
 def main(args=None):
