@@ -12,12 +12,14 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
 NODES = [
     ("dhc_create_driver", "create_driver"),
+    ("dhc_create3_bridge", "create3_bridge"),
     ("dhc_servo_driver", "servo_driver"),
     ("dhc_stereo_driver", "stereo_driver"),
     ("dhc_triangulation", "triangulation_kf"),
     ("dhc_navigation", "navigator"),
     ("dhc_auction", "auction_coordinator"),
     ("dhc_fake_world", "fake_world"),
+    ("dhc_fake_world", "fake_create3"),
     ("dhc_lifecycle_manager", "lifecycle_manager"),
     ("dhc_recorder", "bag_recorder"),
     ("dhc_visualization", "mission_markers"),

@@ -23,8 +23,12 @@ fake_world:
   mocap_noise_m: 0.001
   # motion-capture yaw noise, standard deviation [rad]
   mocap_noise_rad: 0.002
-  # simulated robot model: create2 or create1
+  # simulated robot model of the serial-base robots: create2 or create1
   create_model: create2
+  # per robot (same order as robot_names): create2 or create1, overriding create_model; '' or a shorter list = create_model
+  robot_models: ['']
+  # per robot (same order as robot_names): the namespace of its fake Create 3's topics (e.g. /r2/create3), '' = a serial Create on a pty
+  create3_namespaces: ['']
   # simulated servo speed limit [rad/s]
   servo_max_speed_rad_s: 4.8
   # frame id of all world poses
