@@ -167,6 +167,10 @@ def test_odom_stall_stops_the_robot_and_refuses_commands_until_odom_shows_it_sto
     st_ = base.status()
     assert st_.state == "no feedback" and st_.stop_reason == "no feedback" and sent[-1] == (0.0, 0.0)
     assert base.set_velocity(0.2, 0.0).reason == "no feedback"
+    n = len(sent)
+    clock.t += 0.11
+    base.tick()
+    assert len(sent) == n + 1 and sent[-1] == (0.0, 0.0)      # repeated: the robot listens best effort
     base.on_odometry(0.1, 0, 0, 0.15, 0.0)                    # back, still decelerating
     assert base.status().state == "confirming stop" and sent[-1] == (0.0, 0.0)
     clock.t += 0.05

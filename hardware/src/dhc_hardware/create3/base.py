@@ -19,6 +19,9 @@ that publishes to the robot. :class:`Create3Base` keeps the contract of
   proximity are reported, and the robot's own reflexes handle them;
 * no feedback: no odometry for ``feedback_timeout_s`` (an odom stall, the robot gone
   from the network) stops the wheels and refuses commands;
+* while it holds the robot (hazard, no feedback, confirming a stop) the zero command is
+  repeated every 0.1 s: the robot subscribes ``cmd_vel`` best effort, a single message
+  can be lost on Wi-Fi;
 * stop confirmation: after the first odometry, after a stall and after a resume, a
   zero command is sent and commands are refused until the robot's odometry shows it
   stopped (|v| and |w| below ``stop_speed_tolerance``): a bridge knows nothing about
@@ -47,6 +50,9 @@ CREATE3_MAX_ANGULAR_RADPS = 1.9
 CREATE3_WHEEL_BASE_M = 0.233
 #: Hazards that latch the bridge (the Create 2 falls back to Passive on these).
 LATCHING = (HAZARD_CLIFF, HAZARD_WHEEL_DROP)
+#: While the bridge holds the robot (hazard, no feedback, confirming a stop) it repeats the
+#: zero command this often, s: the robot's cmd_vel subscription is best effort.
+ZERO_REPEAT_PERIOD_S = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,6 +182,7 @@ class Create3Base:
         self._last_cmd_t = None
         self._deadman_fired = True
         self._command = (0.0, 0.0)
+        self._last_send_t = -math.inf
         self._counts = dict(clamped=0, rejected=0, deadman=0, hazard=0, losses=0, stops=0, resumes=0)
 
     # ---------------------------------------------------------------- robot -> bridge
@@ -288,6 +295,9 @@ class Create3Base:
                 if self._command != (0.0, 0.0):
                     self._counts["deadman"] += 1
                 self._send_locked(0.0, 0.0)
+            if self._state_locked() in ("hazard", "no feedback", "confirming stop") \
+                    and now - self._last_send_t >= ZERO_REPEAT_PERIOD_S:
+                self._send_locked(0.0, 0.0)   # the robot subscribes best effort: repeat the stop
             if self._latched is not None and self.auto_resume_safe and self._feedback_ok:
                 if self._latching_now_locked():
                     self._clear_since = None
@@ -388,6 +398,7 @@ class Create3Base:
     def _send_locked(self, v, w):
         if self._closed:
             return
+        self._last_send_t = self._clock()
         self._command = (float(v), float(w))
         self._send_fn(float(v), float(w))
 

@@ -1,0 +1,154 @@
+"""create3_bridge over real DDS against the fake Create 3 (fake_create3): driving, clamping,
+a cliff and an odom stall handled the way create_driver handles a cliff and a feedback loss."""
+import time
+
+import pytest
+
+from rosutil import spin_until
+
+
+@pytest.fixture
+def create3_setup(ros, start_node, tmp_path):
+    from dhc_interfaces.msg import CreateHazards
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    robot = start_node("dhc_fake_world", "fake_create3", "/r1", {"start_pose": "[0.0, 0.0, 0.0]"}, tmp_path)
+    bridge = start_node("dhc_create3_bridge", "create3_bridge", "/r1", {"max_speed_mps": 0.3}, tmp_path)
+    best_effort = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+    state = {"odom": [], "hazards": [], "robot_cmd": [], "robot_odom": []}
+    ros.create_subscription(Odometry, "/r1/odom", state["odom"].append, 10)
+    ros.create_subscription(CreateHazards, "/r1/hazards", state["hazards"].append, 10)
+    ros.create_subscription(Twist, "/r1/create3/cmd_vel", lambda m: state["robot_cmd"].append((time.monotonic(), m)),
+                            best_effort)
+    ros.create_subscription(Odometry, "/r1/create3/odom", state["robot_odom"].append, best_effort)
+    pub = ros.create_publisher(Twist, "/r1/cmd_vel", 10)
+    fault = ros.create_publisher(String, "/r1/fault", 10)
+
+    def drive(v, w, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            t = Twist()
+            t.linear.x, t.angular.z = float(v), float(w)
+            pub.publish(t)
+            spin_until(ros, lambda: False, 0.05)
+
+    def inject(text):
+        fault.publish(String(data=text))
+        return time.monotonic()
+
+    ok = spin_until(ros, lambda: state["hazards"] and state["hazards"][-1].oi_mode == 2
+                    and state["hazards"][-1].stop_reason == "", 30)
+    assert ok, bridge.log() + robot.log()
+    yield robot, bridge, state, drive, inject
+
+
+def first_zero_after(cmds, t0):
+    return next((t for t, m in cmds if t >= t0 and m.linear.x == 0.0 and m.angular.z == 0.0), None)
+
+
+def test_bridge_drives_the_robot_and_relays_its_odometry(create3_setup, ros):
+    robot, bridge, state, drive, inject = create3_setup
+    drive(0.2, 0.0, 2.0)
+    drive(0.0, 0.0, 0.5)
+    assert spin_until(ros, lambda: abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6, 5)
+    x_robot = state["robot_odom"][-1].pose.pose.position.x
+    assert x_robot > 0.05                  # moved (how far depends on the load: the deadman is 0.2 s)
+    assert state["odom"][-1].pose.pose.position.x == pytest.approx(x_robot, abs=0.01)
+    assert state["odom"][-1].header.frame_id == "odom" and state["odom"][-1].child_frame_id == "base_link"
+    n = len(state["robot_cmd"])
+    drive(5.0, 0.0, 0.5)
+    sent = [m.linear.x for _, m in state["robot_cmd"][n:]]
+    assert max(sent) == pytest.approx(0.3)                       # clamped to max_speed_mps
+    assert "clamped" in bridge.log()
+    assert bridge.alive() and robot.alive()
+
+
+def test_types_on_the_wire_carry_the_released_type_hash(create3_setup, ros):
+    import importlib.util
+    import pathlib
+    spec = importlib.util.spec_from_file_location(
+        "hashes", pathlib.Path(__file__).parents[1] / "unit" / "test_irobot_create_msgs_hash.py")
+    hashes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hashes)
+    robot, bridge, state, drive, inject = create3_setup
+    infos = ros.get_subscriptions_info_by_topic("/r1/create3/hazard_detection")
+    assert infos, "the bridge does not subscribe hazard_detection"
+    assert str(infos[0].topic_type_hash) == hashes.UPSTREAM_HASHES["HazardDetectionVector"]
+
+
+def test_cliff_stops_and_latches_until_resume_safe(create3_setup, ros):
+    """Like create_driver's wheel drop / cliff: stop, report, refuse, resume only once clear."""
+    from std_srvs.srv import Trigger
+    robot, bridge, state, drive, inject = create3_setup
+    drive(0.2, 0.0, 1.0)
+    t0 = inject("cliff 1")
+    assert spin_until(ros, lambda: state["hazards"][-1].stop_reason == "cliff", 5), bridge.log()
+    h = state["hazards"][-1]
+    assert h.oi_mode == 1 and h.cliff_front_left and h.cliff_front_right
+    assert spin_until(ros, lambda: first_zero_after(state["robot_cmd"], t0) is not None, 2)
+    latency = first_zero_after(state["robot_cmd"], t0) - t0
+    print(f"cliff -> zero command to the robot: {latency * 1e3:.0f} ms")
+    drive(0.2, 0.0, 1.0)                                         # refused while latched
+    assert all(m.linear.x == 0.0 for t, m in state["robot_cmd"] if t > t0 + latency)
+    assert abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6
+    client = ros.create_client(Trigger, "/r1/resume_safe")
+    assert client.wait_for_service(timeout_sec=5)
+
+    def call():
+        fut = client.call_async(Trigger.Request())
+        assert spin_until(ros, fut.done, 5)
+        return fut.result()
+    res = call()
+    assert not res.success and "cliff" in res.message
+    inject("cliff 0")
+    assert spin_until(ros, lambda: not state["hazards"][-1].cliff_front_left, 5)
+    assert state["hazards"][-1].stop_reason == "cliff"           # still latched
+    assert call().success
+    assert spin_until(ros, lambda: state["hazards"][-1].stop_reason == "", 5)
+    drive(0.2, 0.0, 1.0)
+    assert state["robot_odom"][-1].twist.twist.linear.x > 0.15
+    assert "Create 3 stopped: cliff" in bridge.log() and bridge.alive()
+
+
+def test_odom_stall_stops_the_robot_and_recovers_after_confirming_the_stop(create3_setup, ros):
+    """Like create_driver's 'no feedback': zero wheels, refuse cmd_vel; afterwards the stop is
+    confirmed from the robot's odometry before cmd_vel is accepted again."""
+    robot, bridge, state, drive, inject = create3_setup
+    drive(0.2, 0.0, 1.0)
+    t0 = inject("odom_stall 1")
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and state["hazards"][-1].stop_reason != "no feedback":
+        drive(0.2, 0.0, 0.05)                                    # the navigator keeps commanding
+    h = state["hazards"][-1]
+    assert h.stop_reason == "no feedback" and h.oi_mode == 0, bridge.log()
+    assert spin_until(ros, lambda: first_zero_after(state["robot_cmd"], t0) is not None, 2)
+    latency = first_zero_after(state["robot_cmd"], t0) - t0
+    print(f"odom stall -> zero command to the robot: {latency * 1e3:.0f} ms (feedback_timeout_s 0.5)")
+    assert latency >= 0.4                                        # not before the timeout
+    drive(0.2, 0.0, 1.0)
+    zero_t = first_zero_after(state["robot_cmd"], t0)
+    assert all(m.linear.x == 0.0 for t, m in state["robot_cmd"] if t >= zero_t)
+    n = len(state["robot_odom"])
+    inject("odom_stall 0")
+    assert spin_until(ros, lambda: len(state["robot_odom"]) > n, 5)
+    assert abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6   # it had stopped on the zero command
+    assert spin_until(ros, lambda: state["hazards"][-1].stop_reason == "", 5), bridge.log()
+    drive(0.2, 0.0, 1.0)
+    assert state["robot_odom"][-1].twist.twist.linear.x > 0.15
+    assert bridge.alive() and robot.alive()
+
+
+def test_robot_side_timeout_stops_the_robot_when_the_bridge_dies(create3_setup, ros):
+    """The Create 3's own cmd_vel timeout (0.5 s) is the second line behind our deadman."""
+    robot, bridge, state, drive, inject = create3_setup
+    drive(0.2, 0.0, 1.0)
+    import os
+    import signal
+    os.killpg(bridge.proc.pid, signal.SIGKILL)                   # no last zero command
+    bridge.proc.wait(5)
+    t0 = time.monotonic()
+    assert spin_until(ros, lambda: abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6, 5)
+    print(f"bridge killed -> robot stopped by its own timeout: {(time.monotonic() - t0) * 1e3:.0f} ms")
+    assert time.monotonic() - t0 >= 0.4
