@@ -237,7 +237,12 @@ class Create3BridgeNode(LifecycleNode):
                      "confirming stop": CreateHazards.OI_MODE_SAFE}.get(st.state, CreateHazards.OI_MODE_OFF)
         h.stop_reason = st.stop_reason
         if h.stop_reason and h.stop_reason != self._last_reason:
-            self.get_logger().error(f"Create 3 stopped: {h.stop_reason}")
+            if st.state in ("hazard", "no feedback"):
+                self.get_logger().error(f"Create 3 stopped: {h.stop_reason}")
+            else:                              # connecting, confirming stop: expected on the way up
+                self.get_logger().info(f"Create 3 held: {h.stop_reason}")
+        elif self._last_reason and not h.stop_reason:
+            self.get_logger().info("Create 3 driving again (stop confirmed)")
         self._last_reason = h.stop_reason
         self.hazard_pub.publish(h)
 
