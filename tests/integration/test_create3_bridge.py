@@ -152,3 +152,26 @@ def test_robot_side_timeout_stops_the_robot_when_the_bridge_dies(create3_setup, 
     assert spin_until(ros, lambda: abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6, 5)
     print(f"bridge killed -> robot stopped by its own timeout: {(time.monotonic() - t0) * 1e3:.0f} ms")
     assert time.monotonic() - t0 >= 0.4
+
+
+def test_stamped_commands_drive_the_robot_on_cmd_vel_stamped(ros, start_node, tmp_path):
+    from geometry_msgs.msg import Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    start_node("dhc_fake_world", "fake_create3", "/r1", {}, tmp_path)
+    bridge = start_node("dhc_create3_bridge", "create3_bridge", "/r1", {"robot_cmd_vel_stamped": True}, tmp_path)
+    best_effort = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+    stamped, odom = [], []
+    ros.create_subscription(TwistStamped, "/r1/create3/cmd_vel_stamped", stamped.append, best_effort)
+    ros.create_subscription(Odometry, "/r1/create3/odom", odom.append, best_effort)
+    pub = ros.create_publisher(Twist, "/r1/cmd_vel", 10)
+    assert spin_until(ros, lambda: len(stamped) > 0, 30), bridge.log()   # the stop after the first odom
+    end = time.monotonic() + 20.0
+    while time.monotonic() < end and not (odom and odom[-1].twist.twist.linear.x > 0.1):
+        t = Twist()
+        t.linear.x = 0.2
+        pub.publish(t)
+        spin_until(ros, lambda: False, 0.05)
+    assert odom[-1].twist.twist.linear.x > 0.1, bridge.log()
+    assert stamped[-1].header.frame_id == "base_link" and stamped[-1].twist.linear.x == pytest.approx(0.2)
+    assert ros.count_publishers("/r1/create3/cmd_vel") == 0

@@ -9,6 +9,8 @@ create3_bridge:
   robot_qos_reliability: best_effort
   # queue depth of the robot topics' QoS [messages]
   robot_qos_depth: 5
+  # false: geometry_msgs/Twist on the robot's cmd_vel; true: geometry_msgs/TwistStamped on its cmd_vel_stamped (firmware I.x)
+  robot_cmd_vel_stamped: false
   # a zero command goes to the robot when no cmd_vel arrived for this long; the robot's own timeout (0.5 s) stays as a second line [s]
   deadman_timeout_s: 0.2
   # forward speed limit, at most the Create 3's 0.306 [m/s]

@@ -13,7 +13,7 @@ node only maps topics and parameters to its calls.
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -33,6 +33,8 @@ PARAMETERS = {
                                              "best_effort (matches reliable and best-effort publishers) "
                                              "or reliable"),
     "robot_qos_depth": (5, "queue depth of the robot topics' QoS [messages]"),
+    "robot_cmd_vel_stamped": (False, "false: geometry_msgs/Twist on the robot's cmd_vel; true: "
+                                     "geometry_msgs/TwistStamped on its cmd_vel_stamped (firmware I.x)"),
     "deadman_timeout_s": (0.2, "a zero command goes to the robot when no cmd_vel arrived for this long; "
                                "the robot's own timeout (0.5 s) stays as a second line [s]"),
     "max_speed_mps": (0.3, "forward speed limit, at most the Create 3's 0.306 [m/s]"),
@@ -89,8 +91,11 @@ class Create3BridgeNode(LifecycleNode):
         self.hazard_pub = self.create_lifecycle_publisher(CreateHazards, "hazards", RELIABLE)
         self.battery_pub = self.create_lifecycle_publisher(BatteryState, "battery", RELIABLE)
         self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", RELIABLE)
-        self.robot_cmd_pub = self.create_publisher(Twist, f"{ns}/cmd_vel",
-                                                   QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        if self.p["robot_cmd_vel_stamped"]:
+            self.robot_cmd_pub = self.create_publisher(TwistStamped, f"{ns}/cmd_vel_stamped", cmd_qos)
+        else:
+            self.robot_cmd_pub = self.create_publisher(Twist, f"{ns}/cmd_vel", cmd_qos)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
         self.create_subscription(Odometry, f"{ns}/odom", self._on_robot_odom, qos)
         self.create_subscription(HazardDetectionVector, f"{ns}/hazard_detection", self._on_robot_hazards, qos)
@@ -153,6 +158,12 @@ class Create3BridgeNode(LifecycleNode):
     def _send(self, v, w):
         t = Twist()
         t.linear.x, t.angular.z = float(v), float(w)
+        if self.p["robot_cmd_vel_stamped"]:
+            ts = TwistStamped()
+            ts.header.stamp = self.get_clock().now().to_msg()
+            ts.header.frame_id = "base_link"
+            ts.twist = t
+            t = ts
         self.robot_cmd_pub.publish(t)
 
     def _on_robot_odom(self, msg):

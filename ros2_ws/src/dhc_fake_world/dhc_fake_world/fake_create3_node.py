@@ -4,7 +4,7 @@
 the topics a real Create 3 offers under its namespace, with the robot's QoS
 (SensorDataQoS for what it subscribes, SensorDataQoS().reliable() for what it publishes):
 
-* ``cmd_vel`` (geometry_msgs/Twist) in;
+* ``cmd_vel`` (geometry_msgs/Twist) and ``cmd_vel_stamped`` (TwistStamped, firmware I.x) in;
 * ``odom`` (nav_msgs/Odometry, frames odom -> base_link, 20 Hz), ``hazard_detection``
   (irobot_create_msgs/HazardDetectionVector, ``hazard_rate_hz``), ``kidnap_status``,
   ``dock_status`` and ``battery_state`` (sensor_msgs/BatteryState, 1 Hz) out.
@@ -16,7 +16,7 @@ rotate_angle, navigate_to_position) nor the robot's other topics are faked.
 """
 import math
 
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -56,12 +56,16 @@ class FakeCreate3Interface:
         self.dock_pub = node.create_publisher(DockStatus, f"{ns}/dock_status", ROBOT_PUB_QOS)
         self.battery_pub = node.create_publisher(BatteryState, f"{ns}/battery_state", ROBOT_PUB_QOS)
         node.create_subscription(Twist, f"{ns}/cmd_vel", self._on_cmd_vel, ROBOT_SUB_QOS)
+        node.create_subscription(TwistStamped, f"{ns}/cmd_vel_stamped", self._on_cmd_vel_stamped, ROBOT_SUB_QOS)
         node.create_timer(1.0 / float(odom_rate_hz), self._publish_odom)
         node.create_timer(1.0 / float(hazard_rate_hz), self._publish_hazards)
         node.create_timer(1.0, self._publish_slow)
 
     def _on_cmd_vel(self, msg):
         self.model.command(msg.linear.x, msg.angular.z)
+
+    def _on_cmd_vel_stamped(self, msg):
+        self.model.command(msg.twist.linear.x, msg.twist.angular.z)
 
     def _publish_odom(self):
         if self.model.odom_stalled:
