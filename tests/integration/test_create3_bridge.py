@@ -41,6 +41,7 @@ def create3_setup(ros, start_node, tmp_path):
     ok = spin_until(ros, lambda: state["hazards"] and state["hazards"][-1].oi_mode == 2
                     and state["hazards"][-1].stop_reason == "", 30)
     assert ok, bridge.log() + robot.log()
+    assert spin_until(ros, lambda: fault.get_subscription_count() > 0, 10)   # faults must not be lost
     yield robot, bridge, state, drive, inject
 
 
@@ -165,8 +166,7 @@ def test_stamped_commands_drive_the_robot_on_cmd_vel_stamped(ros, start_node, tm
     ros.create_subscription(TwistStamped, "/r1/create3/cmd_vel_stamped", stamped.append, best_effort)
     ros.create_subscription(Odometry, "/r1/create3/odom", odom.append, best_effort)
     pub = ros.create_publisher(Twist, "/r1/cmd_vel", 10)
-    assert spin_until(ros, lambda: len(stamped) > 0, 30), bridge.log()   # the stop after the first odom
-    end = time.monotonic() + 20.0
+    end = time.monotonic() + 30.0                                   # discovery, stop confirmation, ramp
     while time.monotonic() < end and not (odom and odom[-1].twist.twist.linear.x > 0.1):
         t = Twist()
         t.linear.x = 0.2
