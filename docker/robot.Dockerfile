@@ -16,6 +16,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
         ros-jazzy-rclpy ros-jazzy-common-interfaces ros-jazzy-visualization-msgs \
         ros-jazzy-rosidl-default-generators ros-jazzy-ament-cmake ros-jazzy-ament-cmake-python \
         ros-jazzy-rmw-fastrtps-cpp ros-jazzy-launch-ros ros-jazzy-ros2launch \
+        ros-jazzy-irobot-create-msgs \
         python3-colcon-common-extensions \
         libusb-1.0-0 udev \
     && rm -rf /var/lib/apt/lists/*

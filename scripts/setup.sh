@@ -71,16 +71,11 @@ if [ "$(cat .venv/.dhc-colcon-stamp 2>/dev/null)" != "$src_hash" ] || [ ! -f ros
   # A released irobot_create_msgs in the underlay (full ROS install) wins over our subset
   # of it (ros2_ws/src/irobot_create_msgs/README.md): do not build ours over it.
   skip=()
-  IFS=: read -r -a prefixes <<< "${AMENT_PREFIX_PATH:-}"
-  for prefix in "${prefixes[@]}"; do
-    case "$prefix" in "$root"/ros2_ws/install*) continue ;; esac
-    if [ -n "$prefix" ] && [ -f "$prefix/share/ament_index/resource_index/packages/irobot_create_msgs" ]; then
-      log "using the released irobot_create_msgs in $prefix (ours is skipped)"
-      skip=(--packages-skip irobot_create_msgs)
-      rm -rf ros2_ws/install/irobot_create_msgs ros2_ws/build/irobot_create_msgs   # an earlier build of ours
-      break
-    fi
-  done
+  if prefix="$(scripts/underlay_package_prefix.sh irobot_create_msgs)"; then
+    log "using the released irobot_create_msgs in $prefix (ours is skipped)"
+    skip=(--packages-skip irobot_create_msgs)
+    rm -rf ros2_ws/install/irobot_create_msgs ros2_ws/build/irobot_create_msgs   # an earlier build of ours
+  fi
   (cd ros2_ws && colcon --log-base log build "${skip[@]}" \
       --cmake-args -DBUILD_TESTING=OFF >build.log 2>&1) \
     || { tail -n 60 ros2_ws/build.log >&2; echo "error: colcon build failed (full log: ros2_ws/build.log)" >&2; exit 1; }

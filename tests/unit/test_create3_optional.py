@@ -34,3 +34,23 @@ def test_workspace_packages_depend_on_irobot_create_msgs_only_where_create3_code
     assert users == {"dhc_create3_bridge", "dhc_fake_world"}
     cmake = (repo_root / "ros2_ws" / "src" / "dhc_interfaces" / "CMakeLists.txt").read_text()
     assert "irobot_create_msgs" not in cmake           # build-time: nothing needs the types
+
+
+def test_setup_skips_our_subset_where_the_underlay_has_the_released_package(repo_root, tmp_path):
+    import os
+    import subprocess
+    script = repo_root / "scripts" / "underlay_package_prefix.sh"
+    released = tmp_path / "opt_ros_jazzy"
+    (released / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (released / "share" / "ament_index" / "resource_index" / "packages" / "irobot_create_msgs").touch()
+    ours = repo_root / "ros2_ws" / "install" / "irobot_create_msgs"
+
+    def run(path):
+        return subprocess.run([str(script), "irobot_create_msgs"], capture_output=True, text=True,
+                              env={**os.environ, "AMENT_PREFIX_PATH": path})
+    found = run(f"{ours}:{tmp_path / 'nothing'}:{released}")
+    assert found.returncode == 0 and found.stdout.strip() == str(released)
+    assert run(f"{ours}:{tmp_path / 'nothing'}").returncode == 1          # only our own copy: build it
+    assert run("").returncode == 1
+    setup = (repo_root / "scripts" / "setup.sh").read_text()
+    assert "underlay_package_prefix.sh irobot_create_msgs" in setup and "--packages-skip irobot_create_msgs" in setup

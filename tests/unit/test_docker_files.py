@@ -91,6 +91,7 @@ def test_dockerfile_copies_existing_paths():
 def test_dockerfile_installs_the_ros_and_python_pieces():
     runs = " ".join(a for i, a in _instructions() if i == "RUN")
     for pkg in ("ros-jazzy-rclpy", "ros-jazzy-common-interfaces", "ros-jazzy-rosidl-default-generators",
+                "ros-jazzy-irobot-create-msgs",
                 "python3-pip", "python3-venv", "ros-jazzy-launch-ros", "ros-jazzy-ros2launch", "cmake", "g++"):
         assert re.search(rf"(^|\s){re.escape(pkg)}(\s|$)", runs), pkg
     # colcon pins exist in the constraints file the image installs them with
