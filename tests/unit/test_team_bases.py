@@ -89,6 +89,9 @@ def test_model_in_a_parameter_file_still_names_the_base(tmp_path):
     params.write_text(yaml.safe_dump({"create_driver": {"model": "create1"}}))
     team = team_mod.load_team(write(tmp_path, team_doc({}, parameters=["robot.yaml"])))
     assert team.robots[0].base == "create1"
+    team = team_mod.load_team(write(tmp_path, team_doc({"base": "create2"}, parameters=["robot.yaml"])))
+    specs = team_mod.node_specs(team, tmp_path / "b", tmp_path / "r")
+    assert [s for s in specs if s.executable == "create_driver"][0].parameters["model"] == "create2"  # base wins
     params.write_text(yaml.safe_dump({"create_driver": {"model": "create3"}}))
     with pytest.raises(team_mod.TeamFileError, match="base: create3"):
         team_mod.load_team(write(tmp_path, team_doc({}, parameters=["robot.yaml"])))

@@ -240,8 +240,9 @@ def load_team(path):
             raise TeamFileError(f"{field}.parameters.create_driver.model" if "model" in params.get(
                 "create_driver", {}) else "parameters", "a Create 3 has no serial Open Interface: give the robot "
                 "'base: create3' (create3_bridge) instead of create_driver model create3")
-        if base != "create3" and "base" in r and model is not None and model != base:
-            raise TeamFileError(f"{field}.base", f"base {base} conflicts with create_driver.model {model}")
+        own_model = params.get("create_driver", {}).get("model")   # a shared file's model yields to base
+        if base != "create3" and "base" in r and own_model is not None and own_model != base:
+            raise TeamFileError(f"{field}.base", f"base {base} conflicts with create_driver.model {own_model}")
         if "base" not in r and model in ("create1", "create2"):
             base = model                     # old team files: the model parameter names the base
         robots.append(RobotSpec(name, tuple(float(v) for v in pose), copy.deepcopy(params), base,
