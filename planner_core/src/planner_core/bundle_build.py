@@ -97,7 +97,8 @@ def local_problem(spec):
     (LocalProblem, dict)
         The problem and the resolved ``{"n_t": int, "lambda_max": float}``.
     """
-    from .covariance_space import CovarianceSpace, CovarianceSpaceConfig, lambda_max_bound  # noqa
+    from .covariance_space import (Anchor, CovarianceSpace, CovarianceSpaceConfig,  # noqa: PLC0415
+                                   lambda_max_bound)
     from .local_dp import LocalProblem, measurement_table  # noqa: PLC0415
     poses = _pose_space(spec)
     planar = poses.d == 2
@@ -116,9 +117,12 @@ def local_problem(spec):
                                  "the landmark is visible from no pose of this local space")
     lam = lambda_max_bound(q, probe.prior_cov) if c.lambda_max == "auto" else float(c.lambda_max)
     cfg = CovarianceSpaceConfig(c.n_l, c.n_a, n_t, c.kappa_l, c.kappa_a, lam, c.seed, n,
-                                direction_rule=c.direction_rule, rounding=c.rounding)
-    problem = LocalProblem(poses, CovarianceSpace(cfg), camera, spec.sensor.pixel_cov, prior,
-                           spec.dp.rho, spec.dp.gamma, planar=planar, prior_mean=mean)
+                                direction_rule=c.direction_rule, rounding=c.rounding,
+                                exact_depth=c.exact_depth)
+    anchor = Anchor(probe.prior_cov, q, visible) if c.exact_depth else None
+    problem = LocalProblem(poses, CovarianceSpace(cfg, anchor), camera, spec.sensor.pixel_cov, prior,
+                           spec.dp.rho, spec.dp.gamma, planar=planar, prior_mean=mean,
+                           objective=spec.dp.objective)
     return problem, {"n_t": int(n_t), "lambda_max": float(lam)}
 
 

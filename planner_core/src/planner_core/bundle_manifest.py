@@ -32,7 +32,11 @@ def scenario_params(scenario):
         cov["direction_rule"] = c.direction_rule
     if c.rounding != "linear":
         cov["rounding"] = c.rounding
+    if c.exact_depth:
+        cov["exact_depth"] = c.exact_depth
+    extra = {} if scenario.dp.objective == "paper" else {"objective": scenario.dp.objective}
     return {
+        **extra,
         "units": scenario.units,
         "dimension": scenario.dimension,
         "rho": scenario.dp.rho,

@@ -24,7 +24,8 @@ import numpy as np
 from .bundle import (FORMAT_NAME, FORMAT_VERSION, Bundle, BundleCluster, BundleLandmarks,
                      BundleTrajectory, LocalPolicy)
 from .bundle_io import ARRAY_NAME_RE, MANIFEST, manifest_digest, read_arrays, read_manifest
-from .covariance_space import DIRECTION_RULES, ROUNDINGS
+from .covariance_space import DIRECTION_RULES, MAX_EXACT_DEPTH, ROUNDINGS
+from .local_dp import OBJECTIVES
 from .errors import BundleError, PlannerConfigError
 from .schema import Node
 
@@ -69,7 +70,10 @@ def _version(root):
 
 def _params(node, lenient):
     f = node.mapping(required=("units", "dimension", "rho", "gamma", "tolerance", "covariance",
-                               "sensor", "clustering", "team", "outlines"), allow_unknown=lenient)
+                               "sensor", "clustering", "team", "outlines"),
+                     optional=("objective",), allow_unknown=lenient)
+    if "objective" in f:
+        f["objective"].string(choices=OBJECTIVES)
     dim = f["dimension"].integer(lo=2, hi=3)
     f["units"].string(choices=("m", "baseline"))
     f["rho"].number(lo=0.0, hi=1.0)
@@ -77,7 +81,10 @@ def _params(node, lenient):
     f["tolerance"].number(lo=0.0, lo_open=True)
     c = f["covariance"].mapping(required=("n_l", "n_a", "n_t", "kappa_l", "kappa_a",
                                           "lambda_max", "seed"),
-                                optional=("direction_rule", "rounding"), allow_unknown=lenient)
+                                optional=("direction_rule", "rounding", "exact_depth"),
+                                allow_unknown=lenient)
+    if "exact_depth" in c:
+        c["exact_depth"].integer(lo=0, hi=MAX_EXACT_DEPTH)
     for k, choices in (("direction_rule", DIRECTION_RULES), ("rounding", ROUNDINGS)):
         if k in c:
             c[k].string(choices=choices)

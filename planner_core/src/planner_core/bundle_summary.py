@@ -23,7 +23,8 @@ def summary_text(bundle):
     lines.append(f"  covariance space: N_L {c['n_l']}, N_A {c['n_a']}, N_T {c['n_t']}, "
                  f"kappa_L {_fmt(c['kappa_l'])}, kappa_A {_fmt(c['kappa_a'])}, "
                  f"lambda_max {_fmt(c['lambda_max'])}"
-                 + "".join(f", {k} {c[k]}" for k in ("direction_rule", "rounding") if k in c))
+                 + "".join(f", {k} {c[k]}" for k in ("direction_rule", "rounding", "exact_depth")
+                           if k in c))
     s = p["sensor"]
     lines.append(f"  sensor: {s['width']}x{s['height']} px, focal {s['focal_px']:.4g} px, "
                  f"baseline {_fmt(s['baseline'])} {unit}, pixel covariance {s['pixel_cov_name']}")

@@ -24,6 +24,19 @@ A cluster has ``M`` landmarks, each with a solved local DP (:class:`LocalSolutio
   offered: they could not gain sensing reward (the paper's R_C) and are pure detours, so each
   landmark is sensed in at most one contiguous visit.
 
+Running objective
+-----------------
+With local solutions solved for the running objective (``LocalSolution.objective ==
+"running"``, see :mod:`planner_core.local_dp`) every step costs the uncertainty left in
+*every* landmark of the cluster (eq. 1a sums over all of them): the current landmark's own
+cost is in its local reward; each landmark still to be sensed costs ``C_ℓ = (1 - ρ)
+sqrt(tr Π_C(Σ_ℓ,0))`` per step (so a continue or switch step from ``(v, i, ·, ·)`` is
+charged ``Σ_{ℓ ∈ v, ℓ ≠ i} C_ℓ``); a landmark that is left keeps its believed remaining
+cost forever, charged once when it is left (``c_ik / (1 - γ)``, ``c_ik`` the cost at its
+local state ``Φ*k``). Staying at an absorbed state is worth the perpetuity of what is
+left instead of 0. With the paper's objective all these terms are 0 and the model is the
+one above.
+
 Exactness
 ---------
 Switching removes ``i`` from ``v`` (strictly decreasing popcount) and continuing increases
@@ -31,7 +44,8 @@ Switching removes ``i`` from ``v`` (strictly decreasing popcount) and continuing
 ``k = K_ij``. Hence backward induction — masks in increasing popcount, ``k`` decreasing —
 computes the Bellman fixed point exactly: with ``S`` the best switch value,
 ``V(v,i,j,k) = max(r_k + γ V(v,i,j,k+1), S_k)`` for ``k < K_ij`` and, at the self-loop,
-``V = max(γ V, S)`` whose unique solution for ``γ < 1`` is ``max(0, S)``. Since the Bellman
+``V = max(r_K + γ V, S)`` whose unique solution for ``γ < 1`` is ``max(r_K / (1 - γ), S)``
+(``max(0, S)`` for the paper's objective, where ``r_K = 0``). Since the Bellman
 operator is a ``γ``-contraction its fixed point is unique, so this *is* the limit of value
 iteration (no tolerance involved).
 
@@ -88,6 +102,10 @@ class PhiTable:
         Whether a measurement is taken on arriving at ``poses[j, k]`` (``1 <= k <= K_ij``):
         always, unless the local solution has a ``visible`` (N_W,) array saying the landmark
         is not visible from that pose. False at ``k = 0`` and after ``K_ij``.
+    costs : ndarray of float, shape ``(S, K + 1)``
+        Running objective only (zeros otherwise): ``(1 - ρ) sqrt(tr Σ)`` of the believed
+        local state of Φ*k (padded with the absorbing state's). For the running objective
+        the rewards after ``steps[j]`` are ``-costs[j, K_ij]`` (the absorbing self-loop).
     """
 
     key: str
@@ -96,6 +114,7 @@ class PhiTable:
     rewards: np.ndarray
     steps: np.ndarray
     observed: np.ndarray
+    costs: np.ndarray = None
 
 
 class PhiTableCache:
@@ -137,7 +156,7 @@ class PhiTableCache:
         h.update(np.ascontiguousarray(sol.info_reward, dtype=float).tobytes())
         h.update(np.ascontiguousarray(_visible(sol), dtype=bool).tobytes())
         h.update(repr((pos.shape, np.shape(sol.policy), int(sol.prior_index), int(sol.k_bound),
-                       float(sol.rho), float(sol.gamma))).encode())
+                       float(sol.rho), float(sol.gamma), _objective(sol))).encode())
         digest = h.hexdigest()
         self._keys[id(sol)] = (sol, digest)
         return digest
@@ -156,7 +175,13 @@ class PhiTableCache:
         for w in missing:
             store[w] = _rollout(sol, w)
             self.n_rollouts += 1
-        return _assemble(key, start_poses, [store[int(w)] for w in start_poses], _visible(sol))
+        return _assemble(key, start_poses, [store[int(w)] for w in start_poses], _visible(sol),
+                         _objective(sol) == "running")
+
+
+def _objective(sol):
+    """Objective a local solution was solved for (``"paper"`` unless it says otherwise)."""
+    return getattr(sol, "objective", "paper")
 
 
 def _visible(sol):
@@ -172,7 +197,10 @@ def _visible(sol):
 
 
 def _rollout(sol, w):
-    """(poses (k+1,), rewards (k,)) of the local optimal policy from ``(w, prior)``.
+    """(poses (k+1,), rewards (k,), costs (k+1,)) of the local optimal policy from ``(w, prior)``.
+
+    ``costs`` is ``(1 - ρ) sqrt(tr Σ)`` of the believed states (running objective; zeros for
+    the paper's).
 
     The rollout is capped at ``sol.k_bound`` (Prop. IV.1). If it is not absorbed there
     (``k < 0``), it is retried with the number of local states as cap (a path without a
@@ -195,23 +223,33 @@ def _rollout(sol, w):
     rewards = np.asarray(r.rewards[:k], dtype=float)
     if not np.all(np.isfinite(rewards)):
         raise PlannerConfigError("local_solutions.rollout", "rollout rewards are not finite")
-    return poses, rewards
+    if _objective(sol) == "running":
+        tr = np.asarray(sol.cov_space.traces, dtype=float)[np.asarray(r.covs[:k + 1], dtype=np.intp)]
+        costs = (1.0 - float(sol.rho)) * np.sqrt(np.maximum(tr, 0.0))
+    else:
+        costs = np.zeros(k + 1)
+    return poses, rewards, costs
 
 
-def _assemble(key, start_poses, rolls, visible):
+def _assemble(key, start_poses, rolls, visible, running=False):
     steps = np.array([r[1].size for r in rolls], dtype=np.intp)
     kmax = int(steps.max()) if steps.size else 0
     poses = np.empty((len(rolls), kmax + 1), dtype=np.intp)
     rewards = np.zeros((len(rolls), kmax))
     observed = np.zeros((len(rolls), kmax + 1), dtype=bool)
-    for j, ((p, r), k) in enumerate(zip(rolls, steps)):
+    costs = np.zeros((len(rolls), kmax + 1))
+    for j, ((p, r, c), k) in enumerate(zip(rolls, steps)):
         poses[j, :k + 1] = p
         poses[j, k + 1:] = p[k]
         rewards[j, :k] = r
+        costs[j, :k + 1] = c
+        costs[j, k + 1:] = c[k]
+        if running:                       # the absorbing self-loop keeps costing
+            rewards[j, k:] = -c[k]
         observed[j, 1:k + 1] = visible[p[1:]]
-    for arr in (poses, rewards, steps, start_poses, observed):
+    for arr in (poses, rewards, steps, start_poses, observed, costs):
         arr.setflags(write=False)
-    return PhiTable(key, start_poses, poses, rewards, steps, observed)
+    return PhiTable(key, start_poses, poses, rewards, steps, observed, costs)
 
 
 @dataclass(frozen=True)
@@ -238,7 +276,10 @@ class ClusterTrajectory:
     end_point : ndarray, shape ``(d,)``
         Last waypoint ξ(L).
     rewards : ndarray, shape ``(K,)``
-        Undiscounted reward of every step (continue: eq. 3; switch: ``-ρψ``).
+        Undiscounted reward of every step (continue: eq. 3; switch: ``-ρψ``). Running
+        objective: including the per-step cost of the landmarks still to be sensed and, at a
+        switch, the perpetuity of the landmark left; ``value`` then also holds the discounted
+        perpetuity of what remains at the end.
     order : tuple of int
         Landmarks in the order they are sensed (at least one observation); a landmark
         entered and left at ``k = 0`` (possible when its first step is not worth it) or
@@ -298,7 +339,10 @@ class ClusterModel:
     (N_W_i, d) world positions; ``visited[i]`` (U_i,) poses occurring in the rollouts,
     ``slot[i]`` (S_i, K_i+1) index of ``tables[i].poses`` into ``visited[i]``;
     ``near_dist[i]`` / ``near_entry[i]`` (U_i, M) distance to / index of the nearest entry of
-    every landmark ℓ (0 for ℓ = i).
+    every landmark ℓ (0 for ℓ = i). Running objective (module docstring): ``prior_cost``
+    (M,) the per-step cost ``C_ℓ`` of a landmark still to be sensed; ``leave[i]`` (S_i, K_i+1)
+    the perpetuity ``c_ik / (1 - γ)`` charged when leaving ``i`` at ``(j, k)``; both zero for
+    the paper's objective.
     """
 
     rho: float
@@ -311,10 +355,24 @@ class ClusterModel:
     slot: list
     near_dist: list
     near_entry: list
+    prior_cost: np.ndarray = None
+    leave: list = None
+    running: bool = False
 
     @property
     def n_landmarks(self):
         return len(self.tables)
+
+    def mask_cost(self, masks, i):
+        """Per-step cost of the landmarks of ``masks`` other than ``i`` (``(n,)``)."""
+        masks = np.asarray(masks, dtype=np.intp)
+        out = np.zeros(masks.shape)
+        if not self.running:
+            return out
+        for ell in range(self.n_landmarks):
+            if ell != i:
+                out = out + ((masks >> ell) & 1) * self.prior_cost[ell]
+        return out
 
     @property
     def n_slots(self):
@@ -422,8 +480,20 @@ def build_cluster_model(local_solutions, rho, gamma, extra_starts=None, cache=No
             dist[:, l] = dd[np.arange(u.size), idx[:, l]]
         near_dist.append(dist)
         near_entry.append(idx)
+    objectives = {_objective(sol) for sol, _, _ in checked}
+    if len(objectives) > 1:
+        raise PlannerConfigError("local_solutions", f"mix objectives {sorted(objectives)}; one "
+                                 f"cluster DP needs local solutions of one objective")
+    running = objectives == {"running"}
+    if running:
+        prior_cost = np.array([(1.0 - rho) * np.sqrt(max(float(sol.cov_space.traces[sol.prior_index]), 0.0))
+                               for sol, _, _ in checked])
+        leave = [np.asarray(t.costs) / (1.0 - gamma) for t in tables]
+    else:
+        prior_cost = np.zeros(m)
+        leave = [np.zeros(t.poses.shape) for t in tables]
     return ClusterModel(rho, gamma, dim, entry_poses, tables, positions, visited, slot,
-                        near_dist, near_entry)
+                        near_dist, near_entry, prior_cost, leave, running)
 
 
 class ClusterDP:
@@ -457,13 +527,23 @@ class ClusterDP:
         best = np.argmax(cand, axis=2)
         return np.take_along_axis(cand, best[..., None], axis=2)[..., 0], best
 
-    def _backward(self, i, switch):
-        """Values over k for all starts of i given switch values (n, U_i): returns (n, S, K+1)."""
+    def _backward(self, i, switch, masks):
+        """Values over k for all starts of i given switch values (n, U_i) at ``masks`` (n,):
+        returns (n, S, K+1)."""
         md = self.model
         tab = md.tables[i]
         s_jk = switch[:, md.slot[i]]                                        # (n, S, K+1)
         kmax = tab.rewards.shape[1]
         vals = np.empty_like(s_jk)
+        if md.running:
+            cost = md.mask_cost(masks, i)[:, None, None]                    # (n, 1, 1)
+            s_jk = s_jk - cost - md.leave[i][None]
+            stay = -cost[:, :, 0] / (1.0 - md.gamma) - md.leave[i][None, :, kmax]
+            vals[:, :, kmax] = np.maximum(stay, s_jk[:, :, kmax])
+            for k in range(kmax - 1, -1, -1):
+                np.maximum(tab.rewards[None, :, k] - cost[:, :, 0] + md.gamma * vals[:, :, k + 1],
+                           s_jk[:, :, k], out=vals[:, :, k])
+            return vals
         vals[:, :, kmax] = np.maximum(0.0, s_jk[:, :, kmax])
         for k in range(kmax - 1, -1, -1):
             np.maximum(tab.rewards[None, :, k] + md.gamma * vals[:, :, k + 1], s_jk[:, :, k],
@@ -492,7 +572,7 @@ class ClusterDP:
                         switch = np.full((blk.size, n_u), -np.inf)
                     else:
                         switch, _ = self._switch_values(blk ^ (1 << i), i, want_arg=False)
-                    values[blk, i, :n_s] = self._backward(i, switch)[:, :, 0]
+                    values[blk, i, :n_s] = self._backward(i, switch, blk)[:, :, 0]
         return values
 
     def state_values(self, mask, i, j):
@@ -521,11 +601,24 @@ class ClusterDP:
             switch, best = self._switch_values(prev, i)
         sl = md.slot[i][j]
         s_k, r_k = switch[0, sl], md.tables[i].rewards[j]
+        cost = float(md.mask_cost(np.array([mask]), i)[0])
+        if md.running:
+            s_k = s_k - cost - md.leave[i][j]
+        stay = self.stay_value(mask, i, j)
         vals = np.empty_like(s_k)
-        vals[-1] = max(0.0, s_k[-1])
+        vals[-1] = max(stay, s_k[-1])
         for k in range(r_k.size - 1, -1, -1):  # same recursion as _backward, one row
-            vals[k] = max(r_k[k] + md.gamma * vals[k + 1], s_k[k])
+            vals[k] = max(r_k[k] - cost + md.gamma * vals[k + 1], s_k[k])
         return vals, s_k, best[0, sl]
+
+    def stay_value(self, mask, i, j):
+        """Value of ending the cluster at the absorbed state of ``(mask, i, j)``: 0 for the
+        paper's objective, the perpetuity of the remaining costs for the running one."""
+        md = self.model
+        if not md.running:
+            return 0.0
+        cost = float(md.mask_cost(np.array([int(mask)]), int(i))[0])
+        return -cost / (1.0 - md.gamma) - float(md.leave[int(i)][int(j), -1])
 
     def value(self, mask, i, j, k=0):
         """``V(mask, i, j, k)`` (k is clipped to ``K_ij``, where the state is absorbing)."""
@@ -552,10 +645,11 @@ class ClusterDP:
         while True:
             tab = md.tables[i]
             absorbed = k >= tab.steps[j]
+            cost = float(md.mask_cost(np.array([mask]), i)[0])
             if absorbed:
-                go = switch[k] > 0.0
+                go = switch[k] > self.stay_value(mask, i, j)
             else:
-                go = tab.rewards[j, k] + md.gamma * vals[k + 1] < switch[k]
+                go = tab.rewards[j, k] - cost + md.gamma * vals[k + 1] < switch[k]
             if not go:
                 if absorbed:
                     break
@@ -563,12 +657,13 @@ class ClusterDP:
                 points.append(md.positions[i][tab.poses[j, k]])
                 targets.append(i)
                 observe.append(bool(tab.observed[j, k]))
-                rewards.append(float(tab.rewards[j, k - 1]))
+                rewards.append(float(tab.rewards[j, k - 1]) - cost)
                 continue
             ell = int(target[k])
             u = md.slot[i][j, k]
             j_new = int(md.near_entry[i][u, ell])
-            rewards.append(-md.rho * float(md.near_dist[i][u, ell]))
+            rewards.append(-md.rho * float(md.near_dist[i][u, ell]) - cost
+                           - float(md.leave[i][j, k]))
             mask ^= 1 << i
             i, j, k = ell, j_new, 0
             vals, switch, target = self.state_values(mask, i, j)

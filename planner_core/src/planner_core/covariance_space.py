@@ -32,6 +32,27 @@ Choices the paper leaves open (all documented here and in :meth:`CovarianceSpace
   information it does not. The uniform rule keeps the same angular resolution at every
   level (a sensor-adapted choice, as §VII adapts ``N_T`` to the viewing angles); the
   levels share one set of directions (seed ``seed``), computed once.
+* ``rounding="cover"`` (not in the paper): Pi_C returns the smallest state of the grid
+  that *covers* the covariance, ``f(lambda', alpha', u') >= Sigma`` in the Loewner order:
+  ``lambda'`` is the smallest level of L at or above ``lambda_max``, ``u'`` the closest
+  direction as in the paper, ``alpha'`` the smallest ratio of A for which the cover holds
+  (``alpha = 1``, ``lambda' I``, always does). The Riccati map is monotone, so a believed
+  state that covers the exact KF covariance still covers it after the next update: the DP
+  is never optimistic (up to states above ``max(L)``, clipped to ``max(L) I``), and reaching
+  the zero state certifies ``lambda_max < min(L) / 2`` for the exact filter too. Since the
+  current state covers every posterior from it as well, the local DP's transition keeps the
+  current state whenever the grid's cover has no smaller trace
+  (:func:`planner_core.local_dp.transition_tables`): the trace strictly decreases along
+  every transition and the covariance graph is acyclic up to self loops.
+* ``exact_depth = D > 0`` (not in the paper; needs an ``anchor``, see
+  :class:`CovarianceSpace`): the reachable covariances of the first ``D`` observations,
+  ``Sigma_0`` and its posteriors after every set of at most ``D`` views (the KF update is
+  order-independent), are added to C as exact states, with exact transitions between them;
+  from a depth-``D`` state and from every other state Pi_C rounds into the grid as
+  configured. At 20-40 baselines a first stereo view leaves a cigar with eigenvalue ratios
+  of 1e-4 to 3e-3 and two different minor eigenvalues, which no grid of (5)-(8) of a
+  tractable size represents to a factor 2; after it the posteriors are small and far
+  rounder.
 * Directions of T_lambda come from an electrostatic simulation of ``|T_lambda|`` charges
   together with their antipodes on the unit sphere (the radius ``sqrt(lambda)`` of the
   paper only scales the sphere and does not change the unit directions), i.e. Coulomb
@@ -47,14 +68,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .covariance_exact import Anchor, reachable_states
 from .errors import MeasurementError, PlannerConfigError
-from .smallsym import principal_eig, principal_eig_components
+from .smallsym import components, principal_eig_components
 
-__all__ = ["CovarianceSpaceConfig", "CovarianceSpace", "covariance_from_params",
+__all__ = ["CovarianceSpaceConfig", "CovarianceSpace", "Anchor", "covariance_from_params",
            "log_eigenvalues", "log_ratios", "repulsion_directions", "lambda_max_bound"]
 
 DIRECTION_RULES = ("area", "uniform")
-ROUNDINGS = ("linear", "log")
+ROUNDINGS = ("linear", "log", "cover")
+#: Largest ``exact_depth`` accepted (``|W|^D / D!`` exact states).
+MAX_EXACT_DEPTH = 2
 
 
 @dataclass(frozen=True)
@@ -82,8 +106,12 @@ class CovarianceSpaceConfig:
     direction_rule : {"area", "uniform"}
         ``|T_lambda|``: the paper's ``ceil(lambda / lambda_max N_T)`` or ``N_T`` for every
         lambda (see the module docstring).
-    rounding : {"linear", "log"}
-        Distance in which Pi_C rounds ``lambda_max`` to L and the ratio to A.
+    rounding : {"linear", "log", "cover"}
+        Distance in which Pi_C rounds ``lambda_max`` to L and the ratio to A, or the
+        smallest covering state (see the module docstring).
+    exact_depth : int
+        Number of first observations whose posteriors are exact states (0 = the paper's
+        space; at most 2; needs an anchor).
     """
 
     n_l: int
@@ -96,6 +124,7 @@ class CovarianceSpaceConfig:
     n: int = 3
     direction_rule: str = "area"
     rounding: str = "linear"
+    exact_depth: int = 0
 
     def __post_init__(self):
         for name in ("n_l", "n_a", "n_t"):
@@ -120,6 +149,10 @@ class CovarianceSpaceConfig:
         if self.rounding not in ROUNDINGS:
             raise PlannerConfigError("covariance.rounding",
                                      f"must be one of {ROUNDINGS}, got {self.rounding!r}")
+        d = self.exact_depth
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or not 0 <= d <= MAX_EXACT_DEPTH:
+            raise PlannerConfigError("covariance.exact_depth",
+                                     f"must be an integer in [0, {MAX_EXACT_DEPTH}], got {d!r}")
 
 
 def lambda_max_bound(measurement_covs, prior_cov):
@@ -267,6 +300,9 @@ class CovarianceSpace:
     Parameters
     ----------
     config : CovarianceSpaceConfig
+    anchor : Anchor, optional
+        Prior and measurement table of the local problem; required when
+        ``config.exact_depth > 0`` (ignored otherwise).
 
     Attributes
     ----------
@@ -280,18 +316,25 @@ class CovarianceSpace:
         T_lambda for every lambda of L; ``|T_lambda|`` is ``ceil(lambda / lambda_max * N_T)``
         (``direction_rule="area"``) or ``N_T`` (``"uniform"``, one shared set).
     matrices : ndarray, shape ``(N_C, n, n)``
-        All states, index 0 = zero matrix.
+        All states, index 0 = zero matrix, then the grid, then the exact states.
     lambda_index, alpha_index, direction_index : ndarray of int, shape ``(N_C,)``
-        Parameters of each state (-1 for the zero state).
+        Parameters of each state (-1 for the zero state and the exact states).
     canonical : ndarray of int, shape ``(N_C,)``
         Index of the state Pi_C returns for each state's matrix (itself, except for the
         ``alpha = 1`` duplicates, which map to their ``k = 0`` twin).
     traces : ndarray, shape ``(N_C,)``
     zero_tolerance : float
         ``min(L) / 2``: covariances with a smaller principal eigenvalue project to 0.
+    n_grid : int
+        States of eq. 8 (zero state included); the exact states follow.
+    exact_depth : ndarray of int, shape ``(N_C,)``
+        Observations behind each exact state (0 = the prior), -1 for the grid.
+    exact_next : ndarray of int, shape ``(N_C - n_grid, N_W)``
+        Exact successor of every exact state from every pose (the zero state where the
+        exact posterior is below the tolerance), ``-1`` where Pi_C rounds into the grid.
     """
 
-    def __init__(self, config):
+    def __init__(self, config, anchor=None):
         if not isinstance(config, CovarianceSpaceConfig):
             raise PlannerConfigError("covariance", f"expected CovarianceSpaceConfig, got {type(config).__name__}")
         self.config = config
@@ -321,41 +364,69 @@ class CovarianceSpace:
                 a_idx.extend([j] * m)
                 d_idx.extend(range(m))
                 mats.extend(covariance_from_params(np.full(m, self.lambdas[i]), np.full(m, alpha), dirs))
-        self.lambda_index = np.array(lam_idx)
-        self.alpha_index = np.array(a_idx)
-        self.direction_index = np.array(d_idx)
-        self.matrices = np.array(mats)
+        self.n_grid = len(mats)
+        self.zero_tolerance = 0.5 * float(self.lambdas[0])
+        exact, depth_of, nxt = self._exact_states(anchor)
+        n_exact = len(exact)
+        self.lambda_index = np.array(lam_idx + [-1] * n_exact)
+        self.alpha_index = np.array(a_idx + [-1] * n_exact)
+        self.direction_index = np.array(d_idx + [-1] * n_exact)
+        self.matrices = np.concatenate([np.array(mats), exact]) if n_exact else np.array(mats)
         self.matrices.setflags(write=False)
         self.traces = np.trace(self.matrices, axis1=1, axis2=2)
+        self.exact_depth = np.concatenate([np.full(self.n_grid, -1), depth_of]).astype(np.intp)
+        self.exact_next = nxt
+        self.anchor = anchor if n_exact else None
         canon = np.arange(len(self.matrices))
         dup = (self.alpha_index == config.n_a - 1) & (self.direction_index > 0)
         canon[dup] = self.index_of(self.lambda_index[dup], self.alpha_index[dup], 0)
         self.canonical = canon
         self.canonical.setflags(write=False)
-        self.zero_tolerance = 0.5 * float(self.lambdas[0])
         levels = np.concatenate([[0.0], self.lambdas])
         self._lambda_cuts = 0.5 * (levels[1:] + levels[:-1])   # closest in linear distance
         self._alpha_cuts = 0.5 * (self.alphas[1:] + self.alphas[:-1])
         if config.rounding == "log":                           # closest in log distance
             self._lambda_cuts[1:] = np.sqrt(self.lambdas[1:] * self.lambdas[:-1])
             self._alpha_cuts = np.sqrt(self.alphas[1:] * self.alphas[:-1])
+        elif config.rounding == "cover":                       # smallest level >= lambda_max
+            self._lambda_cuts[1:] = self.lambdas[:-1] * (1.0 + 1e-12)
+
+    def _exact_states(self, anchor):
+        """Exact states of ``exact_depth`` (matrices, depth, successors in global indices)."""
+        n = self.n
+        depth = int(self.config.exact_depth)
+        if depth == 0:
+            return np.zeros((0, n, n)), np.zeros(0, dtype=np.intp), np.zeros((0, 0), dtype=np.intp)
+        if not isinstance(anchor, Anchor):
+            raise PlannerConfigError("covariance.exact_depth",
+                                     f"exact_depth {depth} needs an Anchor (prior and measurement table)")
+        if anchor.prior.shape != (n, n):
+            raise PlannerConfigError("anchor.prior", f"must be ({n}, {n}) for this space")
+        mats, depth_of, nxt = reachable_states(anchor, depth)
+        offset = self.n_grid
+        lam_top = np.linalg.eigvalsh(mats)[:, -1]
+        below = lam_top < self.zero_tolerance                  # the zero rule of Pi_C
+        glob = np.where(nxt >= 0, nxt + offset, -1)
+        hit = nxt >= 0
+        glob[hit & below[np.where(hit, nxt, 0)]] = 0
+        return mats, depth_of, glob
 
     @property
     def size(self):
-        """``N_C = 1 + N_A * sum |T_lambda|``."""
+        """``N_C = 1 + N_A * sum |T_lambda|`` plus the exact states."""
         return len(self.matrices)
 
     def __len__(self):
         return self.size
 
     def index_of(self, lambda_index, alpha_index, direction_index):
-        """State index of the parameters ``(i, j, k)`` (arrays broadcast)."""
+        """State index of the grid parameters ``(i, j, k)`` (arrays broadcast)."""
         i = np.asarray(lambda_index)
         return (self.block_offsets[i] + np.asarray(alpha_index) * self.direction_counts[i]
                 + np.asarray(direction_index))
 
     def project_many(self, sigmas, check=True):
-        """Batched Pi_C of §III-A.
+        """Batched Pi_C of §III-A into the grid.
 
         For each ``Sigma``: ``lambda_max`` and its unit eigenvector ``u_max``
         (:func:`planner_core.smallsym.principal_eig`);
@@ -363,7 +434,9 @@ class CovarianceSpace:
         distance (zero state when ``lambda_max < min(L) / 2``); ``u' = argmax |<u,
         u_max>|`` over ``T_lambda'``; ``alpha'`` is the element of A closest (linear) to
         ``lambda_min / lambda_max``. If ``alpha' = 1`` the matrix ``lambda' I`` does not
-        depend on ``u'`` and the canonical direction ``k = 0`` is used.
+        depend on ``u'`` and the canonical direction ``k = 0`` is used. ``rounding="log"``
+        and ``"cover"`` change the rounding as described in the module docstring. Exact
+        states are never returned here (they are reached through :attr:`exact_next`).
 
         Parameters
         ----------
@@ -392,13 +465,14 @@ class CovarianceSpace:
             scale = np.maximum(np.abs(s).max(axis=(1, 2)), 1e-300)
             if np.any(np.abs(s - np.swapaxes(s, 1, 2)).max(axis=(1, 2)) > 1e-9 * scale):
                 raise MeasurementError("covariance to project is not symmetric")
-        lam_max, lam_min, u_max = principal_eig(s)
+        comps = components(s)
+        lam_max, lam_min, u_max = principal_eig_components(comps)
         if check and np.any(lam_min < -1e-9 * np.maximum(np.abs(lam_max), 1e-300)):
             raise MeasurementError("covariance to project is not positive semi-definite")
-        return self._round(lam_max, lam_min, u_max).reshape(batch)
+        return self._round(lam_max, lam_min, u_max, comps).reshape(batch)
 
     def project_components(self, comps):
-        """Pi_C of symmetric matrices given as component arrays (no validation).
+        """Pi_C (into the grid) of symmetric matrices given as component arrays (no validation).
 
         Parameters
         ----------
@@ -409,28 +483,69 @@ class CovarianceSpace:
         -------
         ndarray of int, shape ``(N,)``
         """
-        return self._round(*principal_eig_components(comps))
+        return self._round(*principal_eig_components(comps), comps)
 
-    def _round(self, lam_max, lam_min, u_max):
+    def _round(self, lam_max, lam_min, u_max, comps):
         """The rounding steps of Pi_C from the principal eigen-pair and lambda_min."""
         out = np.zeros(len(lam_max), dtype=np.int64)
         level = np.searchsorted(self._lambda_cuts, lam_max, side="right")   # 0 = zero state
+        level = np.minimum(level, len(self.lambdas))          # above max(L): the top level
         ratio = np.clip(lam_min / np.where(lam_max > 0, lam_max, 1.0), 0.0, 1.0)
         a_idx = np.searchsorted(self._alpha_cuts, ratio, side="right")
-        isotropic = a_idx == len(self.alphas) - 1
-        isotropic &= self.alphas[-1] == 1.0
+        cover = self.config.rounding == "cover"
         for i in range(len(self.lambdas)):
             sel = np.nonzero(level == i + 1)[0]
             if sel.size == 0:
                 continue
             k = np.argmax(np.abs(u_max[sel] @ self.directions[i].T), axis=1)
-            k = np.where(isotropic[sel], 0, k)
-            out[sel] = self.block_offsets[i] + a_idx[sel] * self.direction_counts[i] + k
+            if cover:
+                a_sel = self._cover_alpha(i, self.directions[i][k], tuple(c[sel] for c in comps))
+            else:
+                a_sel = a_idx[sel]
+            isotropic = (a_sel == len(self.alphas) - 1) & (self.alphas[-1] == 1.0)
+            k = np.where(isotropic, 0, k)
+            out[sel] = self.block_offsets[i] + a_sel * self.direction_counts[i] + k
         return out
 
+    def _cover_alpha(self, i, u, comps):
+        """Smallest ratio index with ``f(lambda_i, alpha, u) >= Sigma`` (Loewner), per row."""
+        lam = float(self.lambdas[i])
+        n, m = self.n, len(u)
+        tol = 1e-9 * lam
+        pairs = [(a, b) for a in range(n) for b in range(a, n)]
+        uu = [u[:, a] * u[:, b] for a, b in pairs]
+        eye = [1.0 if a == b else 0.0 for a, b in pairs]
+        best = np.full(m, len(self.alphas) - 1, dtype=np.int64)
+        todo = np.ones(m, dtype=bool)
+        for j in range(len(self.alphas) - 1):
+            if not todo.any():
+                break
+            al = float(self.alphas[j])
+            d = [lam * ((1.0 - al) * x + al * e) - c + tol * e for x, e, c in zip(uu, eye, comps)]
+            ok = todo & _psd_components(d)
+            best[ok] = j
+            todo &= ~ok
+        return best
+
     def project(self, sigma):
-        """Pi_C of a single ``(n, n)`` matrix; returns the state index (int)."""
+        """Pi_C of a single ``(n, n)`` matrix; returns the state index (int).
+
+        The anchor's prior (when the space has exact states) is its own exact state.
+        """
         s = np.asarray(sigma, dtype=float)
         if s.shape != (self.n, self.n):
             raise MeasurementError(f"expected a ({self.n}, {self.n}) matrix, got shape {s.shape}")
+        if self.anchor is not None and np.allclose(s, self.anchor.prior, rtol=1e-12, atol=0.0):
+            return self.n_grid
         return int(self.project_many(s[None])[0])
+
+
+def _psd_components(d):
+    """Whether symmetric matrices given as components are positive semi-definite (n <= 3)."""
+    if len(d) == 3:
+        a, b, c = d
+        return (a >= 0) & (c >= 0) & (a * c - b * b >= 0)
+    a, b, c, e, f, g = d            # [[a b c] [b e f] [c f g]]
+    minors = (a * e - b * b >= 0) & (a * g - c * c >= 0) & (e * g - f * f >= 0)
+    det = a * (e * g - f * f) - b * (b * g - f * c) + c * (b * f - e * c)
+    return (a >= 0) & (e >= 0) & (g >= 0) & minors & (det >= 0)

@@ -6,6 +6,7 @@ Model
   and covariance state ``c`` of the :class:`~planner_core.covariance_space.CovarianceSpace`.
 * Action: move to any pose ``w'`` of W (``w' = w`` is "stay") and observe from there.
 * Transition (eq. 2): ``w -> w'``, ``c -> next_cov[c, w'] = Pi_C((Sigma_c^-1 + Q_w'^-1)^-1)``
+  (the exact successor for the exact states of a space with ``exact_depth > 0``)
   (information form in closed form; every state of C and every Q is positive definite
   and well conditioned, and it agrees with the Joseph form of
   :func:`planner_core.kalman.covariance_update` to ~1e-15). Where the landmark is
@@ -16,6 +17,18 @@ Model
   Euclidean distance and ``info_reward[c, w'] = sqrt(max(tr(Sigma_c - Sigma_next), 0))``
   where ``Sigma_next`` is the *projected* next state: the projection can round the trace
   up, and a negative difference is clamped to 0 (no information, no negative reward).
+* Objective (``LocalProblem.objective``): ``"paper"`` is eq. 3 above. ``"running"`` is
+  the running-cost form of the same trade-off (not in the paper; see
+  :func:`step_reward_table`): every step costs the uncertainty that remains after it,
+  ``-(1 - rho) sqrt(tr Sigma_post) - rho psi(w, w')`` with the *unprojected* posterior
+  ``Sigma_post = (Sigma_c^-1 + Q_w'^-1)^-1`` (so the step that completes the estimate
+  still pays for what it leaves, and the best final view is preferred), and the zero
+  state costs nothing afterwards.
+  Eq. 3's square root of a *difference* is concave, so splitting one trace reduction over
+  several observations earns more reward (``sqrt(a) + sqrt(b) > sqrt(a + b)``) and the
+  optimal policy takes many small views; the running cost (the infinite-horizon,
+  discounted form of the sum-of-costs objective of ε-δ RVI with ``g = sqrt(tr)``) pays
+  for reaching the tolerance in few steps instead.
 * For planar planning (``n = 2``) the rig sits at ``[x, y, camera_height]``, looks at the
   landmark's 3-D prior mean, and the planar block of the 3-D ``Q`` is used.
 
@@ -53,10 +66,13 @@ from .smallsym import components, inverse_components
 from .stereo import P_R1, StereoCamera, measurement_covariance, planar_block
 
 __all__ = ["LocalProblem", "LocalSolution", "Rollout", "TransitionTables", "measurement_table",
-           "transition_tables", "solve_local", "solve_local_plain", "bellman_residual"]
+           "transition_tables", "step_reward_table", "solve_local", "solve_local_plain",
+           "bellman_residual", "OBJECTIVES"]
 
 logger = logging.getLogger(__name__)
 
+#: Information terms of the local reward (see the module docstring).
+OBJECTIVES = ("paper", "running")
 #: Posteriors projected per batch in :func:`transition_tables` (bounds its temporaries).
 _CHUNK = 1 << 14
 
@@ -97,6 +113,8 @@ class LocalProblem:
     prior_mean : ndarray, shape ``(3,)``, optional
         3-D landmark prior mean the rig looks at. Default: ``pose_space.center`` for
         d = 3, ``[center_x, center_y, 0]`` for d = 2.
+    objective : {"paper", "running"}
+        Information term of the reward (module docstring). Default: eq. 3.
     """
 
     pose_space: PoseSpace
@@ -108,6 +126,7 @@ class LocalProblem:
     gamma: float = 0.99
     planar: bool = None
     prior_mean: np.ndarray = None
+    objective: str = "paper"
 
     def __post_init__(self):
         if not isinstance(self.pose_space, PoseSpace):
@@ -144,6 +163,8 @@ class LocalProblem:
             if mean.shape != (3,) or not np.all(np.isfinite(mean)):
                 raise PlannerConfigError("prior_mean", f"must be a finite 3-vector, got {self.prior_mean!r}")
         object.__setattr__(self, "prior_mean", np.array(mean, dtype=float))
+        if self.objective not in OBJECTIVES:
+            raise PlannerConfigError("objective", f"must be one of {OBJECTIVES}, got {self.objective!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,6 +231,10 @@ class LocalSolution:
         Whether the landmark is measured from each pose.
     q : ndarray, shape ``(N_W, n, n)``
         Planning measurement covariances (NaN where not visible).
+    objective : str
+        Information term the policy was solved for (``"paper"``: eq. 3).
+    post_trace : ndarray, shape ``(N_C, N_W)``, optional
+        Trace of the unprojected posterior of every transition (:func:`transition_tables`).
     """
 
     pose_space: PoseSpace
@@ -229,10 +254,21 @@ class LocalSolution:
     distances: np.ndarray = None
     visible: np.ndarray = None
     q: np.ndarray = None
+    objective: str = "paper"
+    post_trace: np.ndarray = None
 
     def __post_init__(self):
         if self.distances is None:
             self.distances = self.pose_space.distances()
+        self._w_reward = None
+
+    @property
+    def w_reward(self):
+        """``(N_C, N_W)`` information part of the step reward (:func:`step_reward_table`)."""
+        if self._w_reward is None:
+            self._w_reward = step_reward_table(self.info_reward, self.post_trace, self.rho,
+                                               self.objective)
+        return self._w_reward
 
     @property
     def n_states(self):
@@ -248,10 +284,10 @@ class LocalSolution:
         return bool(self.policy[w, c] == w and self.next_cov[c, w] == c)
 
     def step_reward(self, w, c, w2):
-        """Eq. 3 for moving from ``(w, c)`` to ``w2`` and observing there."""
+        """Reward (eq. 3, or the running form) of moving from ``(w, c)`` to ``w2`` and observing."""
         if c == 0:
             return 0.0
-        return float((1.0 - self.rho) * self.info_reward[c, w2] - self.rho * self.distances[w, w2])
+        return float(self.w_reward[c, w2] - self.rho * self.distances[w, w2])
 
     def rollout(self, w0, c0=None, max_steps=None):
         """Follow the policy from ``(w0, c0)`` (default ``c0 = prior_index``), eq. 9.
@@ -303,19 +339,23 @@ def measurement_table(problem):
     return q, visible
 
 
-def transition_tables(problem, q=None, visible=None):
+def transition_tables(problem, q=None, visible=None, with_post_trace=False):
     """Pose-independent covariance transitions.
 
     Returns
     -------
     next_cov : ndarray of int, shape ``(N_C, N_W)``
     info_reward : ndarray, shape ``(N_C, N_W)``
+    post_trace : ndarray, shape ``(N_C, N_W)``
+        Only with ``with_post_trace``: ``tr (Sigma_c^-1 + Q_w'^-1)^-1`` before the
+        projection (``tr Sigma_c`` where the landmark is not visible, 0 from the zero state).
     """
     if q is None:
         q, visible = measurement_table(problem)
     cs = problem.cov_space
     n_c, n_w, n = cs.size, problem.pose_space.size, cs.n
     next_cov = np.repeat(np.arange(n_c)[:, None], n_w, axis=1)
+    post_trace = np.repeat(cs.traces[:, None], n_w, axis=1) if with_post_trace else None
     vis = np.nonzero(visible)[0]
     # states sharing a matrix (alpha = 1 duplicates) share their posteriors
     uniq = np.nonzero((cs.canonical == np.arange(n_c)) & (np.arange(n_c) > 0))[0]
@@ -324,19 +364,55 @@ def transition_tables(problem, q=None, visible=None):
         s_inv = components(np.linalg.inv(cs.matrices[uniq]))
         q_inv = components(np.linalg.inv(q[vis]))
         rows = np.empty((n_c, vis.size), dtype=np.int64)
+        ptr = np.zeros((n_c, vis.size)) if with_post_trace else None
+        diag = (0, 2) if n == 2 else (0, 3, 5)
         step = max(1, _CHUNK // vis.size)          # bounded temporaries for large spaces
         for lo in range(0, uniq.size, step):
             part = slice(lo, lo + step)
             info = tuple((a[part, None] + b[None, :]).reshape(-1) for a, b in zip(s_inv, q_inv))
-            proj = cs.project_components(inverse_components(info))
-            rows[uniq[part]] = proj.reshape(-1, vis.size)
+            post = inverse_components(info)
+            proj = cs.project_components(post).reshape(-1, vis.size)
+            if cs.config.rounding == "cover":      # the current state covers the posterior too
+                here = uniq[part][:, None]
+                proj = np.where(cs.traces[proj] < cs.traces[here] * (1.0 - 1e-12), proj, here)
+            rows[uniq[part]] = proj
+            if with_post_trace:
+                ptr[uniq[part]] = sum(post[d] for d in diag).reshape(-1, vis.size)
         dup = np.nonzero(cs.canonical != np.arange(n_c))[0]
         rows[dup] = rows[cs.canonical[dup]]
+        if with_post_trace:
+            ptr[dup] = ptr[cs.canonical[dup]]
+            post_trace[1:, vis] = ptr[1:]
+        if cs.n_grid < n_c:                        # exact states: exact successors
+            ex = cs.exact_next[:, vis]
+            rows[cs.n_grid:] = np.where(ex >= 0, ex, rows[cs.n_grid:])
         next_cov[1:, vis] = rows[1:]
     next_cov[0, :] = 0
     diff = cs.traces[:, None] - cs.traces[next_cov]
     info = np.sqrt(np.maximum(diff, 0.0))
+    if with_post_trace:
+        post_trace[0, :] = 0.0
+        return next_cov, info, post_trace
     return next_cov, info
+
+
+def step_reward_table(info_reward, post_trace, rho, objective="paper"):
+    """Information part of the step reward for every ``(c, w')``, shape ``(N_C, N_W)``.
+
+    ``"paper"`` (eq. 3): ``(1 - rho) info_reward[c, w']``. ``"running"``: ``-(1 - rho)
+    sqrt(post_trace[c, w'])``, the unprojected posterior (0 from the zero state).
+    The travel term ``-rho psi(w, w')`` is added by the solver.
+    """
+    if objective == "paper":
+        return (1.0 - rho) * np.asarray(info_reward, dtype=float)
+    if objective == "running":
+        if post_trace is None:
+            raise PlannerConfigError("post_trace", "the running objective needs the posterior "
+                                                   "traces (TransitionTables.post_trace)")
+        out = -(1.0 - rho) * np.sqrt(np.maximum(np.asarray(post_trace, dtype=float), 0.0))
+        out[0, :] = 0.0
+        return out
+    raise PlannerConfigError("objective", f"must be one of {OBJECTIVES}, got {objective!r}")
 
 
 def _flat_next(next_cov):
@@ -364,7 +440,7 @@ def _greedy(value, next_cov, w_reward, nbrs, rho, gamma):
 
 def bellman_residual(solution):
     """Sup-norm Bellman residual ``||T V - V||`` of a solution, recomputed from its tables."""
-    w_reward = (1.0 - solution.rho) * solution.info_reward
+    w_reward = solution.w_reward
     new, _ = _greedy(solution.value, solution.next_cov, w_reward, Neighbours(solution.distances),
                      solution.rho, solution.gamma)
     return float(np.max(np.abs(new - solution.value)))
@@ -456,6 +532,8 @@ class TransitionTables:
     visible : ndarray of bool, shape ``(N_W,)``
     seconds : float
         Time to build them.
+    post_trace : ndarray, shape ``(N_C, N_W)``, optional
+        Unprojected posterior traces (needed by the running objective).
     """
 
     next_cov: np.ndarray
@@ -464,15 +542,16 @@ class TransitionTables:
     q: np.ndarray
     visible: np.ndarray
     seconds: float
+    post_trace: np.ndarray = None
 
     @classmethod
     def build(cls, problem):
         """Measurement table, transitions and distance matrix of ``problem``."""
         t0 = time.perf_counter()
         q, visible = measurement_table(problem)
-        next_cov, info = transition_tables(problem, q, visible)
+        next_cov, info, post_trace = transition_tables(problem, q, visible, with_post_trace=True)
         dist = problem.pose_space.distances()
-        return cls(next_cov, info, dist, q, visible, time.perf_counter() - t0)
+        return cls(next_cov, info, dist, q, visible, time.perf_counter() - t0, post_trace)
 
 
 def _tables(problem, tables):
@@ -491,7 +570,8 @@ def _finish(problem, tables, value, policy, iterations, residual, t0, t_vi):
     sol = LocalSolution(problem.pose_space, problem.cov_space, policy, tables.next_cov,
                         tables.info_reward, value, prior_index, k_bound, problem.rho, problem.gamma,
                         iterations, residual, time.perf_counter() - t0, t_vi, tables.distances,
-                        np.asarray(tables.visible, dtype=bool), tables.q)
+                        np.asarray(tables.visible, dtype=bool), tables.q, problem.objective,
+                        tables.post_trace)
     logger.info("local DP: %d states, %d iterations, residual %.3g, K = %d, %.3f s",
                 sol.n_states, iterations, residual, k_bound, sol.solve_seconds)
     return sol
@@ -542,7 +622,8 @@ def solve_local(problem, tol=1e-9, progress=None, tables=None, max_sweeps=100):
     tables = _tables(problem, tables)
     t1 = time.perf_counter()
     next_cov, dist, gamma, rho = tables.next_cov, tables.distances, problem.gamma, problem.rho
-    w_reward = (1.0 - rho) * tables.info_reward
+    w_reward = step_reward_table(tables.info_reward, tables.post_trace, rho, problem.objective)
+    paper = problem.objective == "paper"
     n_w, n_c = problem.pose_space.size, problem.cov_space.size
     value = np.zeros((n_w, n_c))
     nbrs = Neighbours(dist)
@@ -563,7 +644,14 @@ def solve_local(problem, tol=1e-9, progress=None, tables=None, max_sweeps=100):
                 b = _backup(value, cols, flat_next, w_reward, gamma)
                 loops = self_loop[cols]
                 b[loops] = -np.inf
-                stay_zero = np.where(loops.T, 0.0, -np.inf)
+                if paper:                    # staying where nothing is gained is worth 0
+                    stay_zero = np.where(loops.T, 0.0, -np.inf)
+                else:                        # r_c / (1 - gamma) at any loop pose, plus travel
+                    stay = np.where(loops, w_reward[cols] / (1.0 - gamma), -np.inf)
+                    has = loops.any(axis=1)
+                    stay_zero = np.full((n_w, cols.size), -np.inf)
+                    if has.any():
+                        stay_zero[:, has], _ = maxplus_pruned(stay[has], nbrs, rho)
                 part = ~loops.all(axis=1)    # rows where some pose gains information
                 new = stay_zero
                 if part.any():
@@ -594,7 +682,7 @@ def solve_local_plain(problem, tol=1e-9, tables=None, max_iterations=100000):
     tables = _tables(problem, tables)
     t1 = time.perf_counter()
     next_cov, dist, gamma, rho = tables.next_cov, tables.distances, problem.gamma, problem.rho
-    w_reward = (1.0 - rho) * tables.info_reward
+    w_reward = step_reward_table(tables.info_reward, tables.post_trace, rho, problem.objective)
     neg_d = -rho * dist
     n_w, n_c = problem.pose_space.size, problem.cov_space.size
     value = np.zeros((n_w, n_c))

@@ -64,14 +64,21 @@ logger = logging.getLogger(__name__)
 
 #: Default cap on the children generated in one step (the "out of memory" of the paper).
 MAX_CHILDREN = 2_000_000
-COSTS = ("trace", "logdet")
+COSTS = ("trace", "logdet", "rms")
 
 
 def cost_of(sigmas, cost="trace"):
-    """``g(Σ)``: trace or log-determinant of covariances ``(..., n, n)``; returns ``(...)``."""
+    """``g(Σ)`` of covariances ``(..., n, n)``; returns ``(...)``.
+
+    ``"trace"``: ``tr Σ`` (length²); ``"logdet"``: ``log det Σ``; ``"rms"``: ``sqrt(tr Σ)``
+    (length, the unit of eq. 1a, whose square root "compares equal units"). All three are
+    monotone and concave in ``Σ``, which the pruning argument needs.
+    """
     s = np.asarray(sigmas, dtype=float)
     if cost == "trace":
         return np.trace(s, axis1=-2, axis2=-1)
+    if cost == "rms":
+        return np.sqrt(np.maximum(np.trace(s, axis1=-2, axis2=-1), 0.0))
     if cost == "logdet":
         return np.linalg.slogdet(s)[1]
     raise PlannerConfigError("cost", f"must be one of {COSTS}, got {cost!r}")

@@ -40,8 +40,10 @@ Format 1 (all lengths in the scenario's ``units``, all angles in degrees)::
       pixel_cov: P_r2                # "P_r1", "P_r2" (Appendix A) or a 3x3 SPD matrix, px^2
     covariance: {n_l: 10, n_a: 3, n_t: twice_viewing_angles, kappa_l: 10, kappa_a: 7,
                  lambda_max: auto, seed: 0,
-                 direction_rule: area, rounding: linear}   # optional, these are the defaults
-    dp: {rho: 0.01, gamma: 0.9, tolerance: 1.0e-9}
+                 direction_rule: area, rounding: linear,   # optional, these are the defaults
+                 exact_depth: 0}
+    dp: {rho: 0.01, gamma: 0.9, tolerance: 1.0e-9,
+         objective: paper}             # optional: paper (eq. 3, default) or running
     clustering: {max_size: 9,        # bisection until every cluster has < max_size landmarks
                  split: halves,      # or min_clusters (see planner_core.clustering)
                  axis: principal}    # or extent
@@ -209,9 +211,9 @@ class SensorSpec:
 class CovarianceSpec:
     """Covariance-space parameters (§III-A); ``n_t`` may be ``"twice_viewing_angles"``
     and ``lambda_max`` may be ``"auto"`` (eq. 4). ``direction_rule`` (``"area"`` /
-    ``"uniform"``) and ``rounding`` (``"linear"`` / ``"log"``): see
-    :class:`planner_core.covariance_space.CovarianceSpaceConfig` (optional keys, defaults =
-    the paper's rules)."""
+    ``"uniform"``), ``rounding`` (``"linear"`` / ``"log"`` / ``"cover"``) and
+    ``exact_depth`` (0-2): see :class:`planner_core.covariance_space.CovarianceSpaceConfig`
+    (optional keys, defaults = the paper's rules)."""
 
     n_l: int
     n_a: int
@@ -222,15 +224,19 @@ class CovarianceSpec:
     seed: int = 0
     direction_rule: str = "area"
     rounding: str = "linear"
+    exact_depth: int = 0
 
 
 @dataclass(frozen=True)
 class DPSpec:
-    """Trade-off ``rho`` in [0, 1], discount ``gamma`` in (0, 1), VI tolerance (> 0)."""
+    """Trade-off ``rho`` in [0, 1], discount ``gamma`` in (0, 1), VI tolerance (> 0), and
+    the information term of the local reward, ``objective``: ``"paper"`` (eq. 3, default) or
+    ``"running"`` (see :mod:`planner_core.local_dp`)."""
 
     rho: float
     gamma: float
     tolerance: float = 1e-9
+    objective: str = "paper"
 
 
 @dataclass(frozen=True)

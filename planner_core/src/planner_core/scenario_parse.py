@@ -8,7 +8,8 @@ import re
 
 import numpy as np
 
-from .covariance_space import DIRECTION_RULES, ROUNDINGS
+from .covariance_space import DIRECTION_RULES, MAX_EXACT_DEPTH, ROUNDINGS
+from .local_dp import OBJECTIVES
 from .scenario import (FORMAT_VERSION, HEADING_RULES, NAMED_PIXEL_COVS, TWICE_VIEWING_ANGLES,
                        _COLOR_RE, _NAME_RE, _TEMPLATE_RE, ClusteringSpec, CovarianceSpec, DPSpec,
                        LandmarkPrior, Outline, PolarGridTemplate, RobotSpec, SensorSpec,
@@ -133,7 +134,7 @@ def _sensor(node):
 
 def _covariance(node):
     f = node.mapping(required=("n_l", "n_a", "n_t", "kappa_l", "kappa_a", "lambda_max"),
-                     optional=("seed", "direction_rule", "rounding"))
+                     optional=("seed", "direction_rule", "rounding", "exact_depth"))
     n_t = (f["n_t"].string(choices=(TWICE_VIEWING_ANGLES,)) if isinstance(f["n_t"].value, str)
            else f["n_t"].integer(lo=1, hi=100_000))
     lam = (f["lambda_max"].string(choices=("auto",)) if isinstance(f["lambda_max"].value, str)
@@ -145,15 +146,18 @@ def _covariance(node):
                           direction_rule=(f["direction_rule"].string(choices=DIRECTION_RULES)
                                           if "direction_rule" in f else "area"),
                           rounding=(f["rounding"].string(choices=ROUNDINGS)
-                                    if "rounding" in f else "linear"))
+                                    if "rounding" in f else "linear"),
+                          exact_depth=(f["exact_depth"].integer(lo=0, hi=MAX_EXACT_DEPTH)
+                                       if "exact_depth" in f else 0))
 
 
 def _dp(node):
-    f = node.mapping(required=("rho", "gamma"), optional=("tolerance",))
+    f = node.mapping(required=("rho", "gamma"), optional=("tolerance", "objective"))
     tol = f["tolerance"].number(lo=0.0, hi=1.0, lo_open=True) if "tolerance" in f else 1e-9
+    objective = f["objective"].string(choices=OBJECTIVES) if "objective" in f else "paper"
     return DPSpec(rho=f["rho"].number(lo=0.0, hi=1.0),
                   gamma=f["gamma"].number(lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-                  tolerance=tol)
+                  tolerance=tol, objective=objective)
 
 
 def _clustering(node):

@@ -85,7 +85,8 @@ def run(args):
     problem = local_problem(preset, **overrides)
     sol = solve_local(problem, tol=args.tol)
     q, visible = measurement_table(problem)
-    tables = TransitionTables(sol.next_cov, sol.info_reward, sol.distances, q, visible, 0.0)
+    tables = TransitionTables(sol.next_cov, sol.info_reward, sol.distances, q, visible, 0.0,
+                              sol.post_trace)
     w0 = start_pose(sol.pose_space)
     scores = compare(sol, w0)
     rewards = {name: float(scores[name].reward) for name in ("optimal",) + HEURISTICS}
