@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from planner_core import rvi
+from planner_core import rvi, rvi_mission
 from planner_core.errors import PlannerConfigError, SolverError
 from planner_core.kalman import covariance_update
 from planner_core.pose_spaces import hemispherical_shells
@@ -202,7 +202,7 @@ def _line_problem(threshold=0.05, travel=0.01):
 
 def test_mission_switches_to_nearest_unfinished_landmark_at_threshold():
     p = _line_problem()
-    mission = rvi.rvi_plan(p, 6, horizon=3, epsilon=0.0, delta=0.0)
+    mission = rvi_mission.rvi_plan(p, 6, horizon=3, epsilon=0.0, delta=0.0)
     assert mission.finished.all()
     assert np.all(np.linalg.eigvalsh(mission.covs)[:, -1] < p.threshold)
     # the start (x = 4) is nearer landmark 0: it is sensed first, then landmark 1
@@ -225,8 +225,8 @@ def test_mission_switches_to_nearest_unfinished_landmark_at_threshold():
 
 def test_mission_receding_horizon_and_execute_steps():
     p = _line_problem(threshold=0.01)
-    full = rvi.rvi_plan(p, 6, horizon=2)
-    one = rvi.rvi_plan(p, 6, horizon=2, execute_steps=1)
+    full = rvi_mission.rvi_plan(p, 6, horizon=2)
+    one = rvi_mission.rvi_plan(p, 6, horizon=2, execute_steps=1)
     assert full.finished.all() and one.finished.all()
     assert all(r.steps <= 2 for r in full.plans) and all(r.steps == 1 for r in one.plans)
     assert len(one.plans) == len(one.poses) - 1
@@ -239,16 +239,16 @@ def test_mission_gives_up_an_invisible_landmark():
     q = np.array(p.q)
     q[1] = np.nan
     p2 = rvi.RviProblem(p.positions, q, vis, p.prior_covs, p.landmarks, p.threshold)
-    mission = rvi.rvi_plan(p2, 6, horizon=2)
+    mission = rvi_mission.rvi_plan(p2, 6, horizon=2)
     assert mission.finished.tolist() == [True, False]
 
 
 def test_mission_rejects_bad_arguments():
     p = _line_problem()
     with pytest.raises(PlannerConfigError):
-        rvi.rvi_plan(p, 99, horizon=2)
+        rvi_mission.rvi_plan(p, 99, horizon=2)
     with pytest.raises(PlannerConfigError):
-        rvi.rvi_plan(p, 0, horizon=2, execute_steps=0)
+        rvi_mission.rvi_plan(p, 0, horizon=2, execute_steps=0)
 
 
 def test_build_problem_from_shells_and_range_band():

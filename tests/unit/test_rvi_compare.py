@@ -57,7 +57,11 @@ def test_numbers_are_finite_and_consistent(comp):
     start = np.array(d["start_position"])
     for run in (comp.cluster,) + comp.rvi:
         np.testing.assert_allclose(run.waypoints[0], start)
-    assert d["params"]["epsilon"] == rc.DEFAULT_EPSILON and d["params"]["travel_weight"] == 0.0
+    # the paper regime: finite delta, the DP's travel trade-off, sqrt(trace) cost
+    p = d["params"]
+    assert p["regime"] == "paper" and p["epsilon"] == 1e-4 and p["cost"] == "rms"
+    assert p["travel_weight"] == pytest.approx(0.001 / 0.999) and p["candidates"] == "selected"
+    assert 0.0 < p["delta"] < 50.0
     rvi1 = comp.rvi[0]
     assert rvi1.n_plans >= 3                          # at least one plan per landmark
     assert all(s > 0 for s in rvi1.plan_seconds)

@@ -34,17 +34,17 @@ leaf of least ``a`` traced back to the root.
   This is exact forward value iteration (checked against exhaustive search in the tests).
 * ``ε = δ = inf``: every child after the best one is redundant: greedy (one node per step).
 
-Mission (:func:`rvi_plan`)
---------------------------
-§VI-B: the robot senses the landmark nearest to it (distance to the prior mean, ties:
-lowest index) with receding-horizon plans: plan ``T`` steps, execute them (or the first
-``execute_steps``), replan from where it stands. As soon as the selected landmark's
-covariance has ``λ_max < threshold`` (the cluster DP's tolerance: the zero-state threshold
-``min(L)/2`` of the covariance space) the rest of the plan is dropped and the nearest
-unfinished landmark is selected. A landmark whose covariance does not change during a whole
-plan (never visible) is given up.
+The §VI-B mission (nearest landmark, receding horizon, threshold switching) is in
+:mod:`planner_core.rvi_mission`.
+
+Resources
+---------
+One step of the search holds every child of the retained nodes: ``P × N`` covariances
+(``N`` candidate poses). :func:`rvi_search` refuses a step whose children would exceed
+``max_children`` or whose estimated size (:func:`step_bytes`) would exceed
+``memory_budget`` bytes, with a :class:`SolverError` naming the step, so that a horizon
+sweep stops where the paper's implementation ran out of memory instead of swapping.
 """
-import logging
 import time
 import tracemalloc
 from dataclasses import dataclass, field
@@ -56,11 +56,9 @@ from .rvi_redundancy import LMI_TOL, Redundancy, algebraic_redundancy, dominated
 from .smallsym import inverse_spd
 from .stereo import measurement_covariance, planar_block
 
-__all__ = ["RviProblem", "Redundancy", "RviSearchResult", "RviPlanRecord", "RviMission",
-           "algebraic_redundancy", "game_value", "build_rvi_problem", "rvi_search", "rvi_plan",
-           "cost_of"]
+__all__ = ["RviProblem", "Redundancy", "RviSearchResult", "algebraic_redundancy", "game_value",
+           "build_rvi_problem", "rvi_search", "cost_of", "step_bytes"]
 
-logger = logging.getLogger(__name__)
 
 #: Default cap on the children generated in one step (the "out of memory" of the paper).
 MAX_CHILDREN = 2_000_000
@@ -103,7 +101,10 @@ class RviProblem:
     travel_weight : float
         ``λ >= 0``: cost per unit of travel (cost unit per length unit).
     cost : str
-        ``"trace"`` or ``"logdet"``.
+        ``"trace"``, ``"logdet"`` or ``"rms"`` (:func:`cost_of`).
+    owners : ndarray of int, shape ``(N,)``, optional
+        Landmark whose local pose space each candidate pose comes from (-1: none); used by
+        the mission's ``candidates="selected"``.
     """
 
     positions: np.ndarray
@@ -115,6 +116,7 @@ class RviProblem:
     travel_weight: float = 0.0
     cost: str = "trace"
     distances: np.ndarray = field(default=None, repr=False)
+    owners: np.ndarray = None
 
     def __post_init__(self):
         pos = np.asarray(self.positions, dtype=float)
@@ -148,9 +150,15 @@ class RviProblem:
             object.__setattr__(self, name, float(v))
         if self.cost not in COSTS:
             raise PlannerConfigError("cost", f"must be one of {COSTS}, got {self.cost!r}")
+        own = np.full(pos.shape[0], -1, dtype=np.intp) if self.owners is None \
+            else np.asarray(self.owners)
+        if own.shape != (pos.shape[0],) or not np.issubdtype(own.dtype, np.integer) \
+                or own.min(initial=0) < -1 or own.max(initial=-1) >= m:
+            raise PlannerConfigError("owners", f"must be {pos.shape[0]} landmark indices or -1")
         diff = pos[:, None, :] - pos[None, :, :]
         for name, arr in (("positions", pos), ("q", q), ("visible", vis), ("prior_covs", prior),
-                          ("landmarks", lm), ("distances", np.sqrt(np.sum(diff * diff, -1)))):
+                          ("landmarks", lm), ("distances", np.sqrt(np.sum(diff * diff, -1))),
+                          ("owners", own.astype(np.intp))):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
@@ -221,8 +229,9 @@ def build_rvi_problem(pose_spaces, prior_means, prior_covs, camera, pixel_cov, t
             q = np.where(v[:, None, None], q, np.nan)
         qs.append(planar_block(q) if planar else q)
         vis.append(v)
+    owners = np.concatenate([np.full(ps.size, i, dtype=np.intp) for i, ps in enumerate(spaces)])
     return RviProblem(positions, np.array(qs), np.array(vis), prior_covs, means[:, :d],
-                      threshold, travel_weight, cost)
+                      threshold, travel_weight, cost, owners=owners)
 
 
 @dataclass(frozen=True)
@@ -280,6 +289,16 @@ def _check_search_args(problem, landmark, start_pose, start_cov, horizon, epsilo
     if sig.shape != (n, n) or not np.all(np.isfinite(sig)) or np.min(np.linalg.eigvalsh(sig)) <= 0:
         raise PlannerConfigError("start_cov", f"must be a finite SPD ({n}, {n}) matrix")
     return sig
+
+
+def step_bytes(n_parents, n_candidates, n):
+    """Estimated bytes one search step holds for ``n_parents × n_candidates`` children.
+
+    Per child: its covariance twice (the repeated parent and the update, ``2 n²`` floats),
+    pose, parent, cost, sort order and cost rank (5 words), and the pruning's rank copies
+    (``n²`` floats + 3 words); measured peaks (tracemalloc) are within 20 % of it.
+    """
+    return int(n_parents) * int(n_candidates) * 8 * (3 * n * n + 8)
 
 
 def _inv_sym(a):
@@ -343,7 +362,8 @@ def _prune(order, pose, sig, dist, epsilon, delta, lmi_tol):
 
 
 def rvi_search(problem, landmark, start_pose, horizon, epsilon=0.0, delta=0.0, start_cov=None,
-               lmi_tol=LMI_TOL, max_children=MAX_CHILDREN, measure_memory=True):
+               lmi_tol=LMI_TOL, max_children=MAX_CHILDREN, measure_memory=True, candidates=None,
+               memory_budget=None):
     """ε-δ reduced value iteration for one landmark from one start (see module docstring).
 
     Parameters
@@ -365,6 +385,10 @@ def rvi_search(problem, landmark, start_pose, horizon, epsilon=0.0, delta=0.0, s
         Raise SolverError if one step would generate more children.
     measure_memory : bool
         Track the tracemalloc peak (started here if not already tracing).
+    candidates : array_like of int, optional
+        Candidate poses of every step (default: all of ``problem.positions``).
+    memory_budget : float, optional
+        Bytes; raise SolverError before a step whose :func:`step_bytes` exceeds it.
 
     Returns
     -------
@@ -375,9 +399,19 @@ def rvi_search(problem, landmark, start_pose, horizon, epsilon=0.0, delta=0.0, s
     PlannerConfigError
         Bad arguments (field named).
     SolverError
-        The tree outgrows ``max_children`` (the resource limit of the paper's implementation).
+        The tree outgrows ``max_children`` or ``memory_budget`` (the resource limit of the
+        paper's implementation).
     """
     sig0 = _check_search_args(problem, landmark, start_pose, start_cov, horizon, epsilon, delta)
+    if candidates is None:
+        cand = np.arange(problem.n_poses)
+    else:
+        cand = np.unique(np.asarray(candidates, dtype=np.intp).reshape(-1))
+        if cand.size == 0 or cand[0] < 0 or cand[-1] >= problem.n_poses:
+            raise PlannerConfigError("candidates", f"must be pose indices in [0, {problem.n_poses})")
+    if memory_budget is not None and not (np.isfinite(memory_budget) and memory_budget > 0):
+        raise PlannerConfigError("memory_budget", f"must be a positive number of bytes, got "
+                                                  f"{memory_budget!r}")
     started = measure_memory and not tracemalloc.is_tracing()
     if started:
         tracemalloc.start()
@@ -386,8 +420,8 @@ def rvi_search(problem, landmark, start_pose, horizon, epsilon=0.0, delta=0.0, s
         base = tracemalloc.get_traced_memory()[0]
     t0 = time.perf_counter()
     try:
-        q, vis, dist = problem.q[landmark], problem.visible[landmark], problem.distances
-        n_w, n = problem.n_poses, sig0.shape[0]
+        q, vis, dist = problem.q[landmark][cand], problem.visible[landmark][cand], problem.distances
+        n_w, n = cand.size, sig0.shape[0]
         vis_idx = np.flatnonzero(vis)
         q_inv = _inv_sym(q[vis_idx])
         lam = problem.travel_weight
@@ -399,13 +433,17 @@ def rvi_search(problem, landmark, start_pose, horizon, epsilon=0.0, delta=0.0, s
             if n_par * n_w > max_children:
                 raise SolverError(f"RVI step {t}: {n_par} nodes x {n_w} poses = {n_par * n_w} "
                                   f"children exceed max_children = {max_children}")
+            if memory_budget is not None and step_bytes(n_par, n_w, n) > memory_budget:
+                raise SolverError(f"RVI step {t}: {n_par} nodes x {n_w} poses need about "
+                                  f"{step_bytes(n_par, n_w, n) / 2 ** 30:.2f} GiB, over the memory "
+                                  f"budget of {memory_budget / 2 ** 30:.2f} GiB")
             sig = np.repeat(p_sig[:, None], n_w, axis=1)               # (P, N, n, n)
             if vis_idx.size:                  # information form: (Σ^-1 + Q^-1)^-1
                 sig[:, vis_idx] = _inv_sym(_inv_sym(p_sig)[:, None] + q_inv[None])
             sig = sig.reshape(-1, n, n)
-            pose = np.tile(np.arange(n_w), n_par)
+            pose = np.tile(cand, n_par)
             parent = np.repeat(np.arange(n_par), n_w)
-            cost = (p_cost[:, None] + lam * dist[p_pose][:, :]).reshape(-1) \
+            cost = (p_cost[:, None] + lam * dist[p_pose][:, cand]).reshape(-1) \
                 + cost_of(sig, problem.cost)
             n_exp += cost.size
             order = np.lexsort((parent, pose, cost))
@@ -429,136 +467,3 @@ def rvi_search(problem, landmark, start_pose, horizon, epsilon=0.0, delta=0.0, s
     seconds = time.perf_counter() - t0
     return RviSearchResult(np.array(poses[::-1]), np.array(covs[::-1]), best_cost, tuple(retained),
                            1 + sum(retained), n_exp, n_lmi, seconds, int(max(peak, 0)))
-
-
-@dataclass(frozen=True)
-class RviPlanRecord:
-    """One plan of a mission: selected ``landmark``, ``start_pose``, executed ``steps``,
-    its :class:`RviSearchResult` figures (``seconds``, ``peak_bytes``, ``n_nodes``,
-    ``n_expanded``) and whether the landmark reached the threshold in this plan."""
-
-    landmark: int
-    start_pose: int
-    steps: int
-    seconds: float
-    peak_bytes: int
-    n_nodes: int
-    n_expanded: int
-    finished: bool
-
-
-@dataclass(frozen=True)
-class RviMission:
-    """An ε-δ RVI mission over all landmarks (§VI-B switching rule).
-
-    Attributes
-    ----------
-    poses : ndarray of int, shape ``(K + 1,)``
-        Visited candidate poses (``poses[0]`` = start).
-    waypoints : ndarray, shape ``(K + 1, d)``
-    targets : ndarray of int, shape ``(K + 1,)``
-        Landmark observed at each waypoint (-1 at the start).
-    observe : ndarray of bool, shape ``(K + 1,)``
-        Whether a measurement is taken there (the target is visible).
-    covs : ndarray, shape ``(M, n, n)``
-        Final planning covariances.
-    finished : ndarray of bool, shape ``(M,)``
-        ``λ_max < threshold`` reached.
-    plans : tuple of RviPlanRecord
-    length : float
-        Travelled distance.
-    """
-
-    poses: np.ndarray
-    waypoints: np.ndarray
-    targets: np.ndarray
-    observe: np.ndarray
-    covs: np.ndarray
-    finished: np.ndarray
-    plans: tuple
-    length: float
-
-    @property
-    def planning_seconds(self):
-        """Total planning time of all plans, s."""
-        return float(sum(p.seconds for p in self.plans))
-
-    @property
-    def peak_bytes(self):
-        """Largest tracemalloc peak of one plan, bytes."""
-        return int(max((p.peak_bytes for p in self.plans), default=0))
-
-    @property
-    def n_observations(self):
-        return int(np.sum(self.observe))
-
-
-def rvi_plan(problem, start_pose, horizon, epsilon=0.0, delta=0.0, execute_steps=None,
-             max_steps=2000, progress=None, **search_kwargs):
-    """Run the §VI-B ε-δ RVI mission: nearest landmark, receding horizon, threshold switching.
-
-    Parameters
-    ----------
-    problem : RviProblem
-    start_pose : int
-    horizon : int
-        Planning horizon T of every plan.
-    epsilon, delta : float
-        Pruning parameters of :func:`rvi_search`.
-    execute_steps : int, optional
-        Steps executed per plan before replanning (default: the whole plan, T).
-    max_steps : int
-        Give up (log a warning, landmarks stay unfinished) after this many steps.
-    progress : callable, optional
-        ``progress(n_finished, M)`` after every plan.
-    **search_kwargs
-        Passed to :func:`rvi_search` (``lmi_tol``, ``max_children``, ``measure_memory``).
-
-    Returns
-    -------
-    RviMission
-    """
-    if isinstance(start_pose, bool) or not isinstance(start_pose, (int, np.integer)) \
-            or not 0 <= start_pose < getattr(problem, "n_poses", 0):
-        raise PlannerConfigError("start_pose", f"must be a pose index, got {start_pose!r}")
-    ex = horizon if execute_steps is None else execute_steps
-    if isinstance(ex, bool) or not isinstance(ex, (int, np.integer)) or ex < 1:
-        raise PlannerConfigError("execute_steps", f"must be an integer >= 1, got {execute_steps!r}")
-    m = problem.n_landmarks
-    covs = np.array(problem.prior_covs)
-    done = np.linalg.eigvalsh(covs)[:, -1] < problem.threshold
-    given_up = np.zeros(m, dtype=bool)
-    poses, targets, observe, plans = [int(start_pose)], [-1], [False], []
-    here = int(start_pose)
-    while not np.all(done | given_up) and len(poses) <= max_steps:
-        open_ = np.flatnonzero(~(done | given_up))
-        d = np.linalg.norm(problem.landmarks[open_] - problem.positions[here], axis=1)
-        ell = int(open_[np.argmin(d)])
-        res = rvi_search(problem, ell, here, horizon, epsilon, delta, start_cov=covs[ell],
-                         **search_kwargs)
-        steps, changed = 0, False
-        for t in range(1, min(ex, horizon) + 1):
-            here = int(res.poses[t])
-            changed |= not np.array_equal(res.covs[t], covs[ell])
-            covs[ell] = res.covs[t]
-            poses.append(here)
-            targets.append(ell)
-            observe.append(bool(problem.visible[ell, here]))
-            steps += 1
-            if np.linalg.eigvalsh(covs[ell])[-1] < problem.threshold:
-                done[ell] = True
-                break
-        if not changed and not done[ell]:
-            logger.warning("RVI: landmark %d gained nothing in a whole plan; giving it up", ell)
-            given_up[ell] = True
-        plans.append(RviPlanRecord(ell, int(res.poses[0]), steps, res.seconds, res.peak_bytes,
-                                   res.n_nodes, res.n_expanded, bool(done[ell])))
-        if progress is not None:
-            progress(int(done.sum()), m)
-    if not np.all(done):
-        logger.warning("RVI mission ended with %d unfinished landmark(s)", int((~done).sum()))
-    poses = np.array(poses, dtype=np.intp)
-    wp = problem.positions[poses]
-    return RviMission(poses, wp, np.array(targets, dtype=np.intp), np.array(observe, dtype=bool),
-                      covs, done, tuple(plans),
-                      float(np.sum(np.linalg.norm(np.diff(wp, axis=0), axis=1))))

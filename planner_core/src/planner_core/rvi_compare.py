@@ -10,22 +10,38 @@ Pipeline (:func:`compare_rvi`)
    the cluster DP (which yields the optimal trajectory from *every* entry point).
 2. The **start** is the cluster entry point nearest to the scenario's first robot start
    (or entry 0); both methods start there.
-3. **ε-δ RVI** (:mod:`planner_core.rvi`) from the same start pose for every horizon:
-   candidate poses = the union of the local pose spaces; a landmark is observed only from
-   poses at the ranges of its own local space (``range_band="local"``, the stand-off the
-   local DPs use; otherwise RVI would observe from neighbouring statues' shells a few
-   metres away); cost ``Σ_t tr Σ_t + λ ψ_t`` with ``λ = 0`` by default (information-only
-   cost as in [2]; the robot is fully actuated, so with ``λ = 0`` the future cost does not
-   depend on the pose and δ = ∞ loses nothing: ε is the only approximation); the
-   threshold is the covariance space's zero-state tolerance ``min(L) / 2`` on ``λ_max``
-   (the cluster DP's tolerance); each plan of horizon ``T`` is executed fully before
-   replanning (until the threshold is crossed).
-4. **Monte Carlo** (Fig. 6 bottom): ``runs`` KF runs along every trajectory. Truth
-   ``x_i ~ N(x̂_i, Σ_i,0)``; each observation projects the truth into the stereo pair (rig at
-   the waypoint, pointed at the prior mean), adds pixel noise ``N(0, P)`` and triangulates
-   with eq. 19 (``noise="pixel"``, default; a measurement whose noisy pixels leave the image
-   is dropped), or samples ``x + N(0, Q)`` (``noise="gaussian"``). The filter fuses it with
-   the planning ``Q(x̂_0, p)``. The error after ``k`` observations is ``Σ_i |x̂_i - x_i|``.
+3. **ε-δ RVI** (:mod:`planner_core.rvi`, :mod:`planner_core.rvi_mission`) from the same
+   start pose for every horizon; a landmark is observed only from poses at the ranges of
+   its own local space (``range_band="local"``, the stand-off the local DPs use; otherwise
+   RVI would observe from neighbouring statues' shells a few metres away); the threshold
+   is the covariance space's zero-state tolerance ``min(L) / 2`` on ``λ_max`` (the cluster
+   DP's tolerance, so both methods stop at the same completion threshold); each plan of
+   horizon ``T`` is executed fully before replanning (until the threshold is crossed).
+   Two regimes (:data:`REGIMES`; every value can be overridden):
+
+   * ``"paper"`` (default): the regime in which the paper's RVI ran out of memory
+     beyond T = 12 — a finite δ (``delta_spacing`` = 1.5 × the median nearest-neighbour
+     distance between the candidate poses, so only nodes at neighbouring poses are
+     compared), a travel weight, and the trade-off of the DP: cost
+     ``Σ_t sqrt(tr Σ_t) + λ ψ_t`` (``cost="rms"``, the unit of eq. 1a) with
+     ``λ = ρ / (1 - ρ)`` (the DP's exchange rate between metres of travel and metres of
+     uncertainty), candidate poses of a plan = the selected landmark's local space (the
+     local DP's action set), ε = 1e-4 length².
+   * ``"info"``: the earlier configuration — information-only trace cost ``Σ_t tr Σ_t``,
+     ``λ = 0``, δ = ∞, all poses as candidates. With ``λ = 0`` the future cost does not
+     depend on the pose and δ = ∞ loses nothing, but the plan is the same for every
+     horizon (greedy in effect).
+
+   A horizon whose mission passes ``time_budget`` (s) or whose search passes
+   ``memory_budget`` (bytes) ends the sweep; the reason is kept in ``Comparison.stopped``.
+4. **Monte Carlo** (Fig. 6 bottom): ``runs`` KF runs along every trajectory
+   (:func:`planner_core.stereo_sim.filter_errors`). Truth ``x_i ~ N(x̂_i, Σ_i,0)``; each
+   observation projects the truth into the stereo pair (rig at the waypoint, pointed at
+   the prior mean), adds pixel noise ``N(0, P)`` and triangulates with eq. 19
+   (``noise="pixel"``, default; a measurement whose noisy pixels leave the image is
+   dropped), also rounds the pixels to the grid first (``"quantized"``), or samples
+   ``x + N(0, Q)`` (``"gaussian"``). The filter fuses it with the planning ``Q(x̂_0, p)``.
+   The error after ``k`` observations is ``Σ_i |x̂_i - x_i|``.
 """
 import dataclasses
 import logging
@@ -36,16 +52,19 @@ import numpy as np
 
 from .bundle_build import LocalSpec, local_key, local_problem
 from .cluster_dp import MAX_LANDMARKS, build_cluster_model, solve_cluster
-from .errors import PlannerConfigError
-from .kalman import covariance_update, kalman_gain
+from .belief_fidelity import trajectory_fidelity
+from .errors import PlannerConfigError, SolverError
+from .kalman import covariance_update
 from .local_dp import solve_local
-from .rvi import build_rvi_problem, rvi_plan
+from .rvi import build_rvi_problem
+from .rvi_mission import rvi_plan
 from .scenario import Scenario, load_scenario
-from .stereo import look_at_rotation, measurement_covariance, planar_block, project, triangulate
+from .stereo import measurement_covariance
+from .stereo_sim import filter_errors
 
 __all__ = ["MethodRun", "Comparison", "prepare", "run_cluster_dp", "run_rvi", "monte_carlo_errors",
-           "compare_rvi", "comparison_dict", "rvi_problem", "DEFAULT_EPSILON", "DEFAULT_DELTA",
-           "DEFAULT_TRAVEL_WEIGHT"]
+           "compare_rvi", "comparison_dict", "rvi_problem", "regime_settings", "REGIMES",
+           "DEFAULT_EPSILON", "DEFAULT_DELTA", "DEFAULT_TRAVEL_WEIGHT", "PAPER_FIG6"]
 
 logger = logging.getLogger(__name__)
 
@@ -55,7 +74,25 @@ DEFAULT_EPSILON = 1e-4
 DEFAULT_DELTA = float("inf")
 #: RVI travel weight λ (cost per length unit): information-only cost, as in [2].
 DEFAULT_TRAVEL_WEIGHT = 0.0
-NOISES = ("pixel", "gaussian")
+#: RVI settings of the two regimes (module docstring). ``travel_weight`` "rho" means
+#: ρ / (1 - ρ) of the scenario; ``delta`` "spacing" means ``DELTA_SPACING`` x the median
+#: nearest-neighbour distance of the candidate poses.
+REGIMES = {
+    "paper": {"epsilon": 1e-4, "delta": "spacing", "travel_weight": "rho", "cost": "rms",
+              "candidates": "selected"},
+    "info": {"epsilon": DEFAULT_EPSILON, "delta": DEFAULT_DELTA,
+             "travel_weight": DEFAULT_TRAVEL_WEIGHT, "cost": "trace", "candidates": "all"},
+}
+DELTA_SPACING = 1.5
+#: What the paper reports for Fig. 6 / §VI-B (it gives no table): printed next to ours.
+PAPER_FIG6 = {
+    "rvi_max_horizon": 12,
+    "rvi_memory_limit_GB": 4.0,
+    "statements": ("RVI: horizons greater than 12 ran out of memory (MacBook Air, 4 GB)",
+                   "both methods reach similar summed errors (100 KF runs)",
+                   "the cluster DP requires slightly fewer observations than RVI",
+                   "the DP's one solve is a policy for every entry point; RVI replans per start"),
+}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -146,7 +183,11 @@ class MethodRun:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Comparison:
-    """Result of :func:`compare_rvi`: the cluster DP run, one RVI run per horizon, parameters."""
+    """Result of :func:`compare_rvi`: the cluster DP run, one RVI run per horizon, parameters.
+
+    ``fidelity`` is the cluster DP's :class:`~planner_core.belief_fidelity.FidelitySummary`
+    along its executed trajectory; ``stopped`` the budget that ended the horizon sweep
+    (None if every horizon ran)."""
 
     setup: Setup
     start_pose: int
@@ -154,6 +195,8 @@ class Comparison:
     cluster: MethodRun
     rvi: tuple
     params: dict
+    fidelity: object = None
+    stopped: str = None
 
 
 def _scenario(source):
@@ -279,17 +322,54 @@ def run_cluster_dp(setup, start=None):
     return run, entry, pose
 
 
+def regime_settings(setup, regime="paper", **overrides):
+    """RVI settings ``{epsilon, delta, travel_weight, cost, candidates}`` of a regime.
+
+    ``overrides`` with a value other than None replace the regime's; the symbolic values
+    of :data:`REGIMES` are resolved for ``setup`` (``"rho"``: ``ρ / (1 - ρ)``,
+    ``"spacing"``: :data:`DELTA_SPACING` x the median nearest-neighbour distance between
+    the poses of the local spaces).
+    """
+    if regime not in REGIMES:
+        raise PlannerConfigError("regime", f"must be one of {sorted(REGIMES)}, got {regime!r}")
+    out = dict(REGIMES[regime])
+    out.update({k: v for k, v in overrides.items() if v is not None})
+    unknown = set(out) - set(REGIMES["paper"])
+    if unknown:
+        raise PlannerConfigError("regime", f"unknown RVI settings {sorted(unknown)}")
+    if out["travel_weight"] == "rho":
+        out["travel_weight"] = setup.rho / (1.0 - setup.rho) if setup.rho < 1.0 else float("inf")
+    if out["delta"] == "spacing":
+        spacing = []
+        for sol in setup.local_solutions[:1]:          # all local spaces are alike here
+            d = np.array(sol.distances, dtype=float)
+            np.fill_diagonal(d, np.inf)
+            spacing.append(float(np.median(d.min(axis=1))))
+        out["delta"] = DELTA_SPACING * float(np.median(spacing))
+    for k in ("epsilon", "delta", "travel_weight"):
+        out[k] = float(out[k])
+    return out
+
+
 def run_rvi(setup, start_pose, horizon, epsilon=DEFAULT_EPSILON, delta=DEFAULT_DELTA,
-            travel_weight=None, range_band="local", cost="trace", problem=None, progress=None):
+            travel_weight=None, range_band="local", cost="trace", problem=None, progress=None,
+            candidates="all", time_budget=None, memory_budget=None):
     """ε-δ RVI mission from ``start_pose`` (index into the stacked local pose spaces).
 
     Returns
     -------
     (MethodRun without errors, RviProblem)
+
+    Raises
+    ------
+    SolverError
+        The mission passed ``time_budget`` or a search passed ``memory_budget``.
     """
     if problem is None:
         problem = rvi_problem(setup, travel_weight, range_band, cost)
-    mission = rvi_plan(problem, int(start_pose), int(horizon), epsilon, delta, progress=progress)
+    mission = rvi_plan(problem, int(start_pose), int(horizon), epsilon, delta, progress=progress,
+                       candidates=candidates, time_budget=time_budget,
+                       memory_budget=memory_budget)
     per = np.array([p.seconds for p in mission.plans])
     run = MethodRun("rvi", int(horizon), mission.waypoints, mission.targets, mission.observe,
                     float(per.sum()), per, mission.peak_bytes / 2 ** 20,
@@ -318,7 +398,7 @@ def rvi_problem(setup, travel_weight=None, range_band="local", cost="trace"):
                              setup.threshold, lam, cost, range_band=range_band)
 
 
-def monte_carlo_errors(setup, cams, lms, runs=100, seed=0, noise="pixel"):
+def monte_carlo_errors(setup, cams, lms, runs=100, seed=0, noise="pixel", quantum_px=1.0):
     """Summed landmark error of ``runs`` KF runs along an observation sequence.
 
     Parameters
@@ -330,59 +410,25 @@ def monte_carlo_errors(setup, cams, lms, runs=100, seed=0, noise="pixel"):
         Landmark observed at each.
     runs : int
     seed : int
-    noise : {"pixel", "gaussian"}
-        See the module docstring.
+    noise : {"pixel", "gaussian", "quantized"}
+        See :mod:`planner_core.stereo_sim`.
+    quantum_px : float
+        Pixel grid of ``"quantized"``.
 
     Returns
     -------
     ndarray, shape ``(runs, K + 1)``
         ``Σ_i |x̂_i - x_i|`` after 0..K observations.
     """
-    if noise not in NOISES:
-        raise PlannerConfigError("noise", f"must be one of {NOISES}, got {noise!r}")
-    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
-        raise PlannerConfigError("runs", f"must be an integer >= 1, got {runs!r}")
-    sc, n = setup.scenario, setup.n
-    cam_model, pix_cov = sc.sensor.camera(), sc.sensor.pixel_cov
-    rng = np.random.default_rng(seed)
-    means, prior = sc.means, sc.covariances
-    truth = means[None] + np.einsum("mij,rmj->rmi", np.linalg.cholesky(prior),
-                                    rng.standard_normal((runs,) + means.shape))
-    est = np.repeat(means[None, :, :n], runs, axis=0)
-    cov = np.repeat(prior[None, :, :n, :n], runs, axis=0)
-    chol_p = np.linalg.cholesky(pix_cov)
-    cams = np.asarray(cams, dtype=float).reshape(-1, 3)
-    lms = np.asarray(lms, dtype=np.intp).reshape(-1)
-    out = np.empty((runs, len(lms) + 1))
-    out[:, 0] = np.linalg.norm(est - truth[..., :n], axis=2).sum(axis=1)
-    for k, (c, i) in enumerate(zip(cams, lms)):
-        q3, vis = measurement_covariance(cam_model, c, means[i], pix_cov)
-        q = planar_block(q3) if n == 2 else q3
-        if not vis:
-            out[:, k + 1] = out[:, k]
-            continue
-        if noise == "gaussian":
-            z = truth[:, i, :n] + rng.standard_normal((runs, n)) @ np.linalg.cholesky(q).T
-            ok = np.ones(runs, dtype=bool)
-        else:
-            rot = look_at_rotation(c, means[i])
-            p_rig = (truth[:, i] - c) @ rot
-            pix = project(p_rig, cam_model.focal_px, cam_model.baseline) \
-                + rng.standard_normal((runs, 3)) @ chol_p.T
-            ok = (p_rig[:, 2] > 0) & cam_model.in_image(pix) \
-                & (pix[:, 0] - pix[:, 1] >= cam_model.min_disparity_px)
-            z = (triangulate(pix, cam_model.focal_px, cam_model.baseline) @ rot.T + c)[:, :n]
-        if ok.any():
-            gain = kalman_gain(cov[ok, i], np.broadcast_to(q, (int(ok.sum()), n, n)))
-            est[ok, i] += np.einsum("rij,rj->ri", gain, z[ok] - est[ok, i])
-            cov[ok, i] = covariance_update(cov[ok, i], np.broadcast_to(q, (int(ok.sum()), n, n)))
-        out[:, k + 1] = np.linalg.norm(est - truth[..., :n], axis=2).sum(axis=1)
-    return out
+    sc = setup.scenario
+    return filter_errors(sc.sensor.camera(), sc.sensor.pixel_cov, sc.means, sc.covariances,
+                         cams, lms, runs, seed, noise, quantum_px, n=setup.n)
 
 
-def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=DEFAULT_EPSILON,
-                delta=DEFAULT_DELTA, runs=100, seed=0, noise="pixel", travel_weight=None,
-                range_band="local", start=None, rho=None, gamma=None, progress=None):
+def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=None, delta=None, runs=100,
+                seed=0, noise="pixel", travel_weight=None, range_band="local", start=None,
+                rho=None, gamma=None, progress=None, regime="paper", cost=None, candidates=None,
+                time_budget=None, memory_budget=None):
     """Run the whole §VI-B comparison (see the module docstring).
 
     Parameters
@@ -390,12 +436,12 @@ def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=DEFAULT_E
     scenario : str, path, dict or Scenario
     horizons : iterable of int
         RVI horizons (each >= 1).
-    epsilon, delta : float
-        RVI pruning parameters.
+    epsilon, delta : float, optional
+        RVI pruning parameters (default: the regime's).
     runs, seed, noise
         Monte Carlo (the same seed for every trajectory: common random numbers).
     travel_weight : float, optional
-        RVI's ``λ`` (default :data:`DEFAULT_TRAVEL_WEIGHT` = 0).
+        RVI's ``λ`` (default: the regime's).
     range_band : "local", None or (lo, hi)
     start : array_like, shape ``(d,)``, optional
         Position whose nearest entry point is the common start (default: first robot).
@@ -403,6 +449,14 @@ def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=DEFAULT_E
         Override the scenario's cluster-DP parameters.
     progress : callable, optional
         ``progress(label)`` after every finished run.
+    regime : {"paper", "info"}
+        RVI defaults (:data:`REGIMES`).
+    cost, candidates : optional
+        RVI cost (``"trace"``, ``"logdet"``, ``"rms"``) and candidate rule (``"all"``,
+        ``"selected"``); default: the regime's.
+    time_budget, memory_budget : float, optional
+        Per-mission planning seconds and per-search bytes; the first horizon that passes
+        one ends the sweep (``Comparison.stopped``).
 
     Returns
     -------
@@ -412,27 +466,45 @@ def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=DEFAULT_E
     if not horizons or min(horizons) < 1:
         raise PlannerConfigError("horizons", f"must be integers >= 1, got {horizons!r}")
     setup = prepare(scenario, rho, gamma)
+    rv = regime_settings(setup, regime, epsilon=epsilon, delta=delta, travel_weight=travel_weight,
+                         cost=cost, candidates=candidates)
     cluster, entry, pose = run_cluster_dp(setup, start)
     cluster = _finish(setup, cluster, runs, seed, noise)
+    fidelity, _ = trajectory_fidelity(setup.local_solutions, cluster.waypoints, cluster.targets,
+                                      cluster.observe, np.array(setup.scenario.covariances)[
+                                          :, :setup.n, :setup.n])
     if progress is not None:
         progress("cluster_dp")
-    problem, out = None, []
+    problem, out, stopped = None, [], None
     for h in horizons:
-        run, problem = run_rvi(setup, pose, h, epsilon, delta, travel_weight, range_band,
-                               problem=problem)
+        try:
+            run, problem = run_rvi(setup, pose, h, rv["epsilon"], rv["delta"],
+                                   rv["travel_weight"], range_band, rv["cost"], problem=problem,
+                                   candidates=rv["candidates"], time_budget=time_budget,
+                                   memory_budget=memory_budget)
+        except SolverError as exc:
+            stopped = str(exc)
+            logger.warning("RVI horizon sweep stopped: %s", exc)
+            break
         out.append(_finish(setup, run, runs, seed, noise))
         logger.info("RVI T=%d: %.3f s over %d plans, %d observations", h, run.planning_seconds,
                     run.n_plans, run.n_observations)
         if progress is not None:
             progress(f"rvi T={h}")
+    if not out:
+        raise SolverError(f"no RVI horizon ran within the budgets: {stopped}")
     params = {"scenario": setup.scenario.name, "rho": setup.rho, "gamma": setup.gamma,
-              "epsilon": float(epsilon), "delta": float(delta), "runs": int(runs),
-              "seed": int(seed), "noise": noise, "travel_weight": float(problem.travel_weight),
-              "threshold_lambda_max": setup.threshold, "cost": problem.cost,
+              "objective": setup.scenario.dp.objective, "regime": regime,
+              "epsilon": rv["epsilon"], "delta": rv["delta"], "runs": int(runs),
+              "seed": int(seed), "noise": noise, "travel_weight": rv["travel_weight"],
+              "threshold_lambda_max": setup.threshold, "cost": rv["cost"],
+              "candidates": rv["candidates"],
+              "time_budget_s": None if time_budget is None else float(time_budget),
+              "memory_budget_bytes": None if memory_budget is None else float(memory_budget),
               "range_band": None if range_band is None else
               ("local" if isinstance(range_band, str) else list(map(float, range_band))),
               "execute": "whole plan, then replan", "units": setup.scenario.units}
-    return Comparison(setup, pose, entry, cluster, tuple(out), params)
+    return Comparison(setup, pose, entry, cluster, tuple(out), params, fidelity, stopped)
 
 
 def _run_dict(run):
@@ -453,11 +525,17 @@ def comparison_dict(comp):
     """Plain-JSON summary of a :class:`Comparison` (numbers of the table and the figures)."""
     rvi_rows = [_run_dict(r) for r in comp.rvi]
     last = comp.rvi[-1]
+    cs = comp.setup.local_solutions[0].cov_space
+    fid = None if comp.fidelity is None else comp.fidelity.as_dict()
     return {"params": comp.params, "start_entry": comp.start_entry, "start_pose": comp.start_pose,
             "start_position": comp.cluster.waypoints[0].tolist(),
             "cluster_dp": {**_run_dict(comp.cluster), "local_dp_seconds": comp.setup.local_seconds,
-                           "local_solves": comp.setup.n_local_solves},
+                           "local_solves": comp.setup.n_local_solves,
+                           "covariance_states": int(cs.size), "belief_fidelity": fid},
             "rvi": rvi_rows,
             "time_ratio_rvi_over_cluster_at_max_horizon":
                 last.planning_seconds / comp.cluster.planning_seconds,
-            "max_horizon": last.horizon}
+            "max_horizon": last.horizon, "stopped": comp.stopped,
+            "paper": {"rvi_max_horizon": PAPER_FIG6["rvi_max_horizon"],
+                      "rvi_memory_limit_GB": PAPER_FIG6["rvi_memory_limit_GB"],
+                      "statements": list(PAPER_FIG6["statements"])}}

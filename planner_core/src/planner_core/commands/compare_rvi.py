@@ -2,7 +2,9 @@
 
 Prints a table (per RVI horizon: total planning time over all plans, mean time per plan,
 peak memory of the largest plan, tree nodes, observations, final summed error mean ± std
-over the Monte-Carlo runs; and the cluster DP's row) and writes ``fig6_trajectories.png``,
+over the Monte-Carlo runs; and the cluster DP's row), the cluster DP's belief fidelity
+(believed / exact KF ``λmax`` along its trajectory), the budget that ended the horizon
+sweep, and what the paper reports for Fig. 6 next to it; writes ``fig6_trajectories.png``,
 ``fig6_errors.png`` and ``planning_cost.png`` into ``--out``. With ``--json`` stdout holds
 exactly one JSON object (:func:`planner_core.rvi_compare.comparison_dict`: ``params``,
 ``cluster_dp``, ``rvi`` (one row per horizon), ``time_ratio_rvi_over_cluster_at_max_horizon``
@@ -16,6 +18,7 @@ import re
 import sys
 
 from ..errors import PlannerConfigError
+from ..stereo_sim import NOISES
 
 logger = logging.getLogger(__name__)
 
@@ -54,17 +57,32 @@ def add_arguments(parser):
                         help=f"scenario file or shipped name (default {DEFAULT_SCENARIO})")
     parser.add_argument("--horizons", default="1..12", help="RVI horizons: A..B or a,b,c "
                         "(default 1..12)")
+    parser.add_argument("--regime", choices=("paper", "info"), default="paper",
+                        help="RVI defaults: 'paper' (finite δ, travel weight ρ/(1-ρ), sqrt-trace "
+                             "cost, the selected landmark's poses; default) or 'info' (trace "
+                             "cost, no travel weight, δ = inf, all poses)")
     parser.add_argument("--epsilon", type=_nonneg, default=None,
-                        help="RVI ε, length^2 (default rvi_compare.DEFAULT_EPSILON = 1e-4; "
-                             "'inf' allowed)")
+                        help="RVI ε, length^2 (default: the regime's, 1e-4; 'inf' allowed)")
     parser.add_argument("--delta", type=_nonneg, default=None,
-                        help="RVI δ, length (default inf: compare all retained nodes)")
+                        help="RVI δ, length (default: the regime's; paper: 1.5 x the pose "
+                             "spacing, info: inf)")
     parser.add_argument("--travel-weight", type=_nonneg, default=None,
-                        help="RVI cost per unit of travel (default 0: information only)")
+                        help="RVI cost per unit of travel (default: the regime's)")
+    parser.add_argument("--cost", choices=("trace", "logdet", "rms"), default=None,
+                        help="RVI stage cost g(Σ) (default: the regime's)")
+    parser.add_argument("--candidates", choices=("all", "selected"), default=None,
+                        help="RVI candidate poses per plan (default: the regime's)")
+    parser.add_argument("--time-budget", type=float, default=None,
+                        help="stop the horizon sweep at the first mission whose planning "
+                             "time passes this many seconds")
+    parser.add_argument("--memory-budget-gb", type=float, default=4.0,
+                        help="stop the horizon sweep at the first RVI step that would need more "
+                             "than this many GiB (default 4, the paper's machine)")
     parser.add_argument("--runs", type=int, default=100, help="Monte-Carlo KF runs (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed")
-    parser.add_argument("--noise", choices=("pixel", "gaussian"), default="pixel",
-                        help="pixel-space noise + triangulation (default) or N(0, Q)")
+    parser.add_argument("--noise", choices=NOISES, default="pixel",
+                        help="pixel-space noise + triangulation (default), the same rounded to "
+                             "the pixel grid ('quantized') or N(0, Q)")
     parser.add_argument("--rho", type=float, default=None, help="override the scenario's rho")
     parser.add_argument("--gamma", type=float, default=None, help="override the scenario's gamma")
     parser.add_argument("--json", action="store_true", help="print only a JSON summary on stdout")
@@ -76,10 +94,12 @@ def add_arguments(parser):
 def format_table(summary):
     """The text table of :func:`planner_core.rvi_compare.comparison_dict` output."""
     p = summary["params"]
-    lines = [f"scenario {p['scenario']}: rho = {p['rho']:g}, gamma = {p['gamma']:g}; RVI eps = "
+    lines = [f"scenario {p['scenario']}: rho = {p['rho']:g}, gamma = {p['gamma']:g}, objective "
+             f"{p.get('objective', 'paper')}; RVI regime {p.get('regime', '-')}: eps = "
              f"{p['epsilon']:g}, delta = {p['delta']:g}, travel weight {p['travel_weight']:g}, "
-             f"threshold lambda_max < {p['threshold_lambda_max']:.3g} ({p['units']}^2); "
-             f"{p['runs']} MC runs, {p['noise']} noise",
+             f"cost {p['cost']}, candidates {p.get('candidates', 'all')}, threshold lambda_max < "
+             f"{p['threshold_lambda_max']:.3g} ({p['units']}^2); {p['runs']} MC runs, "
+             f"{p['noise']} noise",
              f"start: entry {summary['start_entry']} at "
              f"{[round(x, 2) for x in summary['start_position']]}",
              f"{'method':14} {'plan s':>9} {'s/plan':>8} {'peak MB':>8} {'nodes':>9} "
@@ -102,6 +122,26 @@ def format_table(summary):
                  f"('thr' = exact KF lambda_max below the threshold)")
     lines.append(f"RVI time at T={summary['max_horizon']} / cluster DP time = "
                  f"{summary['time_ratio_rvi_over_cluster_at_max_horizon']:.3g}")
+    fid = cl.get("belief_fidelity")
+    if fid and fid["steps"]:
+        lines.append(f"cluster DP belief fidelity over {fid['steps']} observations "
+                     f"({cl.get('covariance_states', '?')} covariance states): believed/exact "
+                     f"lambda_max max {fid['lambda_max']:.3g}, median {fid['lambda_median']:.3g}, "
+                     f"min {fid['lambda_min']:.3g}; trace max {fid['trace_max']:.3g}, median "
+                     f"{fid['trace_median']:.3g}; zero state before the exact KF: "
+                     f"{fid['zero_early']}")
+    if summary.get("stopped"):
+        lines.append(f"horizon sweep stopped: {summary['stopped']}")
+    paper = summary.get("paper")
+    if paper:
+        lines.append("paper (Fig. 6, §VI-B; no table is given): "
+                     + "; ".join(paper["statements"]))
+        lines.append(f"ours: RVI ran up to T={summary['max_horizon']}"
+                     + (" (then stopped by a budget)" if summary.get("stopped") else "")
+                     + f"; observations DP {cl['observations']} vs RVI "
+                     f"{summary['rvi'][-1]['observations']} at T={summary['max_horizon']}; "
+                     f"final summed error DP {cl['final_error_mean']:.4g} vs RVI "
+                     f"{summary['rvi'][-1]['final_error_mean']:.4g} {p['units']}")
     return "\n".join(lines)
 
 
@@ -113,8 +153,11 @@ def run(args):
     horizons = parse_horizons(args.horizons)
     if args.runs < 1:
         raise PlannerConfigError("--runs", f"must be >= 1, got {args.runs}")
-    eps = rc.DEFAULT_EPSILON if args.epsilon is None else args.epsilon
-    delta = rc.DEFAULT_DELTA if args.delta is None else args.delta
+    if args.time_budget is not None and not (math.isfinite(args.time_budget) and args.time_budget > 0):
+        raise PlannerConfigError("--time-budget", f"must be positive, got {args.time_budget}")
+    if not (math.isfinite(args.memory_budget_gb) and args.memory_budget_gb > 0):
+        raise PlannerConfigError("--memory-budget-gb", f"must be positive, got "
+                                                      f"{args.memory_budget_gb}")
     bar = tqdm(total=1 + len(horizons), desc="compare-rvi", file=sys.stderr, leave=False)
 
     def progress(label):
@@ -122,9 +165,12 @@ def run(args):
         bar.update(1)
 
     try:
-        comp = rc.compare_rvi(args.scenario, horizons, eps, delta, args.runs, args.seed,
-                              args.noise, args.travel_weight, rho=args.rho, gamma=args.gamma,
-                              progress=progress)
+        comp = rc.compare_rvi(args.scenario, horizons, args.epsilon, args.delta, args.runs,
+                              args.seed, args.noise, args.travel_weight, rho=args.rho,
+                              gamma=args.gamma, progress=progress, regime=args.regime,
+                              cost=args.cost, candidates=args.candidates,
+                              time_budget=args.time_budget,
+                              memory_budget=args.memory_budget_gb * 2 ** 30)
     finally:
         bar.close()
     summary = rc.comparison_dict(comp)
