@@ -122,7 +122,8 @@ def local_problem(spec):
     anchor = Anchor(probe.prior_cov, q, visible) if c.exact_depth else None
     problem = LocalProblem(poses, CovarianceSpace(cfg, anchor), camera, spec.sensor.pixel_cov, prior,
                            spec.dp.rho, spec.dp.gamma, planar=planar, prior_mean=mean,
-                           objective=spec.dp.objective)
+                           objective=spec.dp.objective, observe=spec.dp.observe,
+                           allow_stay=spec.dp.allow_stay)
     return problem, {"n_t": int(n_t), "lambda_max": float(lam)}
 
 

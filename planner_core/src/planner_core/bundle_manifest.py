@@ -34,7 +34,10 @@ def scenario_params(scenario):
         cov["rounding"] = c.rounding
     if c.exact_depth:
         cov["exact_depth"] = c.exact_depth
-    extra = {} if scenario.dp.objective == "paper" else {"objective": scenario.dp.objective}
+    dp = scenario.dp           # the optional DP rules are recorded when not the defaults
+    extra = {k: v for k, v, default in (("objective", dp.objective, "paper"),
+                                        ("observe", dp.observe, "destination"),
+                                        ("allow_stay", dp.allow_stay, True)) if v != default}
     return {
         **extra,
         "units": scenario.units,

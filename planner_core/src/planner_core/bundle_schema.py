@@ -25,7 +25,7 @@ from .bundle import (FORMAT_NAME, FORMAT_VERSION, Bundle, BundleCluster, BundleL
                      BundleTrajectory, LocalPolicy)
 from .bundle_io import ARRAY_NAME_RE, MANIFEST, manifest_digest, read_arrays, read_manifest
 from .covariance_space import DIRECTION_RULES, MAX_EXACT_DEPTH, ROUNDINGS
-from .local_dp import OBJECTIVES
+from .local_dp import OBJECTIVES, OBSERVE
 from .errors import BundleError, PlannerConfigError
 from .schema import Node
 
@@ -71,9 +71,13 @@ def _version(root):
 def _params(node, lenient):
     f = node.mapping(required=("units", "dimension", "rho", "gamma", "tolerance", "covariance",
                                "sensor", "clustering", "team", "outlines"),
-                     optional=("objective",), allow_unknown=lenient)
+                     optional=("objective", "observe", "allow_stay"), allow_unknown=lenient)
     if "objective" in f:
         f["objective"].string(choices=OBJECTIVES)
+    if "observe" in f:
+        f["observe"].string(choices=OBSERVE)
+    if "allow_stay" in f:
+        f["allow_stay"].boolean()
     dim = f["dimension"].integer(lo=2, hi=3)
     f["units"].string(choices=("m", "baseline"))
     f["rho"].number(lo=0.0, hi=1.0)

@@ -156,7 +156,8 @@ class PhiTableCache:
         h.update(np.ascontiguousarray(sol.info_reward, dtype=float).tobytes())
         h.update(np.ascontiguousarray(_visible(sol), dtype=bool).tobytes())
         h.update(repr((pos.shape, np.shape(sol.policy), int(sol.prior_index), int(sol.k_bound),
-                       float(sol.rho), float(sol.gamma), _objective(sol))).encode())
+                       float(sol.rho), float(sol.gamma), _objective(sol),
+                       getattr(sol, "observe", "destination"))).encode())
         digest = h.hexdigest()
         self._keys[id(sol)] = (sol, digest)
         return digest

@@ -29,6 +29,19 @@ Model
   optimal policy takes many small views; the running cost (the infinite-horizon,
   discounted form of the sum-of-costs objective of ε-δ RVI with ``g = sqrt(tr)``) pays
   for reaching the tolerance in few steps instead.
+* ``LocalProblem.allow_stay = False`` removes the action "remain stationary and observe
+  again" wherever that observation would change the state (§VI-A's "basic heuristic
+  adjustment": under real stereo noise a repeated view repeats its bias); staying where
+  nothing is gained (the zero state, a pose without a measurement) remains allowed.
+* Observation timing (``LocalProblem.observe``). Eq. 2 observes at the current pose
+  ``p_{k-1}`` and then moves (``"origin"``); this module's default moves first and
+  observes at the destination (``"destination"``). The two are the same DP shifted by one
+  step: with ``X`` the eq. 2 value, ``X(w, c) = (1 - rho) g(c, w) + gamma V'(w, next(c, w))``
+  where ``V'`` is the destination-form value with travel weight ``rho / gamma`` (the
+  travel of a step is paid one step before the observation it leads to), and the eq. 2
+  policy is ``mu(w, c) = mu'(w, next(c, w))``. So ``"origin"`` solves the destination form
+  with travel ``rho / gamma`` and its rollouts start with the forced observation at the
+  start pose (for the cluster DP: at the entry point) before following ``mu'``.
 * For planar planning (``n = 2``) the rig sits at ``[x, y, camera_height]``, looks at the
   landmark's 3-D prior mean, and the planar block of the 3-D ``Q`` is used.
 
@@ -46,6 +59,10 @@ pruned max-plus of :mod:`planner_core.maxplus`. A final synchronous Bellman appl
 gives the greedy policy and the sup-norm residual; the sweep is repeated until the
 residual is below ``tol``. :func:`solve_local_plain` is the baseline: plain synchronous
 vectorized value iteration (dense max-plus) over the same tables.
+
+Without gaining stays (``allow_stay = False``) a pose may only be observed again after
+leaving it; the acyclic levels then also consider leaving to a pose where nothing is gained
+and coming back, which covers every such detour (longer ones cost more travel and discount).
 
 Ties in the greedy policy are broken in favour of staying (otherwise a deterministic
 maximizer is taken), which makes every zero-gain state a fixed point.
@@ -73,6 +90,8 @@ logger = logging.getLogger(__name__)
 
 #: Information terms of the local reward (see the module docstring).
 OBJECTIVES = ("paper", "running")
+#: When a step observes (see the module docstring).
+OBSERVE = ("destination", "origin")
 #: Posteriors projected per batch in :func:`transition_tables` (bounds its temporaries).
 _CHUNK = 1 << 14
 
@@ -115,6 +134,11 @@ class LocalProblem:
         d = 3, ``[center_x, center_y, 0]`` for d = 2.
     objective : {"paper", "running"}
         Information term of the reward (module docstring). Default: eq. 3.
+    allow_stay : bool
+        Whether staying at the current pose and observing again is an action where it gains
+        information (module docstring). Default True (the paper's action set).
+    observe : {"destination", "origin"}
+        Observe after the move (default) or before it, as eq. 2 (module docstring).
     """
 
     pose_space: PoseSpace
@@ -127,6 +151,8 @@ class LocalProblem:
     planar: bool = None
     prior_mean: np.ndarray = None
     objective: str = "paper"
+    allow_stay: bool = True
+    observe: str = "destination"
 
     def __post_init__(self):
         if not isinstance(self.pose_space, PoseSpace):
@@ -165,6 +191,16 @@ class LocalProblem:
         object.__setattr__(self, "prior_mean", np.array(mean, dtype=float))
         if self.objective not in OBJECTIVES:
             raise PlannerConfigError("objective", f"must be one of {OBJECTIVES}, got {self.objective!r}")
+        if not isinstance(self.allow_stay, (bool, np.bool_)):
+            raise PlannerConfigError("allow_stay", f"must be a bool, got {self.allow_stay!r}")
+        if self.observe not in OBSERVE:
+            raise PlannerConfigError("observe", f"must be one of {OBSERVE}, got {self.observe!r}")
+
+    @property
+    def travel_weight(self):
+        """Weight of ``psi`` in the solved Bellman equation: ``rho``, or ``rho / gamma`` for
+        ``observe="origin"`` (module docstring)."""
+        return self.rho / self.gamma if self.observe == "origin" else self.rho
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,6 +271,11 @@ class LocalSolution:
         Information term the policy was solved for (``"paper"``: eq. 3).
     post_trace : ndarray, shape ``(N_C, N_W)``, optional
         Trace of the unprojected posterior of every transition (:func:`transition_tables`).
+    allow_stay : bool
+        The action set the policy was solved for (:class:`LocalProblem`).
+    observe : str
+        Observation timing (:class:`LocalProblem`); ``"origin"`` rollouts start with the
+        observation at the start pose.
     """
 
     pose_space: PoseSpace
@@ -256,6 +297,8 @@ class LocalSolution:
     q: np.ndarray = None
     objective: str = "paper"
     post_trace: np.ndarray = None
+    allow_stay: bool = True
+    observe: str = "destination"
 
     def __post_init__(self):
         if self.distances is None:
@@ -287,12 +330,18 @@ class LocalSolution:
         """Reward (eq. 3, or the running form) of moving from ``(w, c)`` to ``w2`` and observing."""
         if c == 0:
             return 0.0
-        return float(self.w_reward[c, w2] - self.rho * self.distances[w, w2])
+        return float(self.w_reward[c, w2] - self.travel_weight * self.distances[w, w2])
+
+    @property
+    def travel_weight(self):
+        """Weight of ``psi`` in the solved Bellman equation (:attr:`LocalProblem.travel_weight`)."""
+        return self.rho / self.gamma if self.observe == "origin" else self.rho
 
     def rollout(self, w0, c0=None, max_steps=None):
         """Follow the policy from ``(w0, c0)`` (default ``c0 = prior_index``), eq. 9.
 
         Stops at the first absorbing state, or after ``max_steps`` (default ``k_bound``).
+        With ``observe="origin"`` the first step observes at ``w0`` without moving (eq. 2).
 
         Returns
         -------
@@ -305,6 +354,11 @@ class LocalSolution:
         cap = self.k_bound if max_steps is None else int(max_steps)
         poses, covs, rewards = [w], [c], []
         k = -1
+        if self.observe == "origin" and c != 0 and cap > 0:
+            rewards.append(self.step_reward(w, c, w))          # eq. 2: observe where it stands
+            c = int(self.next_cov[c, w])
+            poses.append(w)
+            covs.append(c)
         for _ in range(cap + 1):
             if self.is_absorbing(w, c):
                 k = len(rewards)
@@ -426,14 +480,44 @@ def _backup(value, cols, flat_next, w_reward, gamma):
     return w_reward[cols] + gamma * np.take(value, flat_next[cols])
 
 
-def _greedy(value, next_cov, w_reward, nbrs, rho, gamma):
+def _drop_gaining_stays(out, arg, b, dist, rho, gains):
+    """Replace ``w' = w`` maxima where staying gains information by the best ``w' != w``.
+
+    ``out, arg`` (N_W, m) from :func:`maxplus_pruned` of ``b`` (m, N_W); ``gains`` (m, N_W)
+    says whether observing again from ``w`` changes the state of row ``i``. In place.
+    """
+    n_w = dist.shape[0]
+    bad_w, bad_i = np.nonzero((arg == np.arange(n_w)[:, None]) & gains.T)
+    step = max(1, _CHUNK // max(n_w, 1))
+    for lo in range(0, bad_w.size, step):
+        w, i = bad_w[lo:lo + step], bad_i[lo:lo + step]
+        vals = b[i] - rho * dist[w]
+        vals[np.arange(w.size), w] = -np.inf
+        k = np.argmax(vals, axis=1)
+        out[w, i] = vals[np.arange(w.size), k]
+        arg[w, i] = k
+    return out, arg
+
+
+def _maxplus(b, nbrs, rho, gains=None):
+    """:func:`maxplus_pruned`, without the gaining stays when ``gains`` is given."""
+    out, arg = maxplus_pruned(b, nbrs, rho)
+    if gains is not None:
+        _drop_gaining_stays(out, arg, b, nbrs.dist, rho, gains)
+    return out, arg
+
+
+def _greedy(value, next_cov, w_reward, nbrs, rho, gamma, allow_stay=True):
     """One synchronous Bellman application ``T V`` with its greedy (stay-preferring) policy."""
     n_w, n_c = value.shape
     b = _backup(value, np.arange(n_c), _flat_next(next_cov), w_reward, gamma)
-    new, arg = maxplus_pruned(b, nbrs, rho)
+    gains = None if allow_stay else next_cov != np.arange(n_c)[:, None]
+    new, arg = _maxplus(b, nbrs, rho, gains)
     stay = b.T                                   # moving to w' = w costs nothing
     scale = max(1.0, float(np.abs(new).max()))
     prefer = stay >= new - 1e-12 * scale
+    if gains is not None:
+        prefer &= ~gains.T
     policy = np.where(prefer, np.arange(n_w)[:, None], arg)
     return new, policy
 
@@ -442,7 +526,7 @@ def bellman_residual(solution):
     """Sup-norm Bellman residual ``||T V - V||`` of a solution, recomputed from its tables."""
     w_reward = solution.w_reward
     new, _ = _greedy(solution.value, solution.next_cov, w_reward, Neighbours(solution.distances),
-                     solution.rho, solution.gamma)
+                     solution.travel_weight, solution.gamma, solution.allow_stay)
     return float(np.max(np.abs(new - solution.value)))
 
 
@@ -566,12 +650,13 @@ def _tables(problem, tables):
 def _finish(problem, tables, value, policy, iterations, residual, t0, t_vi):
     n_w, n_c = value.shape
     k_bound = _closed_loop_k(policy, tables.next_cov, max_steps=n_w * n_c)
+    k_bound += problem.observe == "origin"            # the forced first observation
     prior_index = problem.cov_space.project(problem.prior_cov)
     sol = LocalSolution(problem.pose_space, problem.cov_space, policy, tables.next_cov,
                         tables.info_reward, value, prior_index, k_bound, problem.rho, problem.gamma,
                         iterations, residual, time.perf_counter() - t0, t_vi, tables.distances,
                         np.asarray(tables.visible, dtype=bool), tables.q, problem.objective,
-                        tables.post_trace)
+                        tables.post_trace, problem.allow_stay, problem.observe)
     logger.info("local DP: %d states, %d iterations, residual %.3g, K = %d, %.3f s",
                 sol.n_states, iterations, residual, k_bound, sol.solve_seconds)
     return sol
@@ -621,8 +706,10 @@ def solve_local(problem, tol=1e-9, progress=None, tables=None, max_sweeps=100):
     t0 = time.perf_counter()
     tables = _tables(problem, tables)
     t1 = time.perf_counter()
-    next_cov, dist, gamma, rho = tables.next_cov, tables.distances, problem.gamma, problem.rho
-    w_reward = step_reward_table(tables.info_reward, tables.post_trace, rho, problem.objective)
+    next_cov, dist, gamma = tables.next_cov, tables.distances, problem.gamma
+    w_reward = step_reward_table(tables.info_reward, tables.post_trace, problem.rho,
+                                 problem.objective)
+    rho = problem.travel_weight                      # the weight of psi (module docstring)
     paper = problem.objective == "paper"
     n_w, n_c = problem.pose_space.size, problem.cov_space.size
     value = np.zeros((n_w, n_c))
@@ -630,12 +717,13 @@ def solve_local(problem, tol=1e-9, progress=None, tables=None, max_sweeps=100):
     flat_next = _flat_next(next_cov)
     levels = _component_levels(next_cov)
     self_loop = next_cov == np.arange(n_c)[:, None]            # (N_C, N_W)
+    no_stay = not problem.allow_stay
     for sweep in range(1, max_sweeps + 1):
         for i, (cols, cyclic) in enumerate(levels):
             if cyclic:
                 for _ in range(100000):
                     b = _backup(value, cols, flat_next, w_reward, gamma)
-                    new, _ = maxplus_pruned(b, nbrs, rho)
+                    new, _ = _maxplus(b, nbrs, rho, ~self_loop[cols] if no_stay else None)
                     delta = float(np.max(np.abs(new - value[:, cols])))
                     value[:, cols] = new
                     if delta < tol * (1.0 - gamma):
@@ -655,12 +743,19 @@ def solve_local(problem, tol=1e-9, progress=None, tables=None, max_sweeps=100):
                 part = ~loops.all(axis=1)    # rows where some pose gains information
                 new = stay_zero
                 if part.any():
-                    u, _ = maxplus_pruned(b[part], nbrs, rho)
+                    u, _ = _maxplus(b[part], nbrs, rho, ~loops[part] if no_stay else None)
                     new[:, part] = np.maximum(u, stay_zero[:, part])
+                if no_stay:                  # leave to a loop pose and come back later
+                    has = loops.any(axis=1) & part
+                    if has.any():
+                        bl = np.where(loops[has], w_reward[cols[has]] + gamma * new[:, has].T,
+                                      -np.inf)
+                        det, _ = maxplus_pruned(bl, nbrs, rho)
+                        new[:, has] = np.maximum(new[:, has], det)
                 value[:, cols] = new
             if progress is not None:
                 progress(i + 1, len(levels))
-        new, policy = _greedy(value, next_cov, w_reward, nbrs, rho, gamma)
+        new, policy = _greedy(value, next_cov, w_reward, nbrs, rho, gamma, problem.allow_stay)
         residual = float(np.max(np.abs(new - value)))
         if residual < tol:
             break
@@ -681,15 +776,24 @@ def solve_local_plain(problem, tol=1e-9, tables=None, max_iterations=100000):
     t0 = time.perf_counter()
     tables = _tables(problem, tables)
     t1 = time.perf_counter()
-    next_cov, dist, gamma, rho = tables.next_cov, tables.distances, problem.gamma, problem.rho
-    w_reward = step_reward_table(tables.info_reward, tables.post_trace, rho, problem.objective)
+    next_cov, dist, gamma = tables.next_cov, tables.distances, problem.gamma
+    w_reward = step_reward_table(tables.info_reward, tables.post_trace, problem.rho,
+                                 problem.objective)
+    rho = problem.travel_weight
     neg_d = -rho * dist
     n_w, n_c = problem.pose_space.size, problem.cov_space.size
     value = np.zeros((n_w, n_c))
     cols = np.arange(n_c)
     flat_next = _flat_next(next_cov)
+    loop_t = (next_cov == np.arange(n_c)[:, None]).T
+    if not problem.allow_stay:
+        neg_d = neg_d.copy()
+        np.fill_diagonal(neg_d, -np.inf)
     for it in range(1, max_iterations + 1):
-        new = maxplus_dense(_backup(value, cols, flat_next, w_reward, gamma), neg_d)
+        b = _backup(value, cols, flat_next, w_reward, gamma)
+        new = maxplus_dense(b, neg_d)
+        if not problem.allow_stay:              # staying is allowed where it gains nothing
+            new = np.maximum(new, np.where(loop_t, b.T, -np.inf))
         residual = float(np.max(np.abs(new - value)))
         if residual < tol:
             break
@@ -697,5 +801,5 @@ def solve_local_plain(problem, tol=1e-9, tables=None, max_iterations=100000):
     else:
         raise SolverError(f"plain value iteration did not reach tol {tol} in {max_iterations} iterations")
     t_vi = time.perf_counter() - t1
-    _, policy = _greedy(value, next_cov, w_reward, Neighbours(dist), rho, gamma)
+    _, policy = _greedy(value, next_cov, w_reward, Neighbours(dist), rho, gamma, problem.allow_stay)
     return _finish(problem, tables, value, policy, it, residual, t0, t_vi)

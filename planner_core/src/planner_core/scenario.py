@@ -43,7 +43,9 @@ Format 1 (all lengths in the scenario's ``units``, all angles in degrees)::
                  direction_rule: area, rounding: linear,   # optional, these are the defaults
                  exact_depth: 0}
     dp: {rho: 0.01, gamma: 0.9, tolerance: 1.0e-9,
-         objective: paper}             # optional: paper (eq. 3, default) or running
+         objective: paper,             # optional: paper (eq. 3, default) or running
+         observe: destination,         # optional: destination (default) or origin (eq. 2)
+         allow_stay: true}             # optional: repeated views from one pose
     clustering: {max_size: 9,        # bisection until every cluster has < max_size landmarks
                  split: halves,      # or min_clusters (see planner_core.clustering)
                  axis: principal}    # or extent
@@ -231,12 +233,16 @@ class CovarianceSpec:
 class DPSpec:
     """Trade-off ``rho`` in [0, 1], discount ``gamma`` in (0, 1), VI tolerance (> 0), and
     the information term of the local reward, ``objective``: ``"paper"`` (eq. 3, default) or
-    ``"running"`` (see :mod:`planner_core.local_dp`)."""
+    ``"running"``; ``observe``: ``"destination"`` (default) or ``"origin"`` (eq. 2's timing);
+    ``allow_stay``: whether a repeated view from the same pose is an action (default True);
+    see :mod:`planner_core.local_dp`."""
 
     rho: float
     gamma: float
     tolerance: float = 1e-9
     objective: str = "paper"
+    observe: str = "destination"
+    allow_stay: bool = True
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import re
 import numpy as np
 
 from .covariance_space import DIRECTION_RULES, MAX_EXACT_DEPTH, ROUNDINGS
-from .local_dp import OBJECTIVES
+from .local_dp import OBJECTIVES, OBSERVE
 from .scenario import (FORMAT_VERSION, HEADING_RULES, NAMED_PIXEL_COVS, TWICE_VIEWING_ANGLES,
                        _COLOR_RE, _NAME_RE, _TEMPLATE_RE, ClusteringSpec, CovarianceSpec, DPSpec,
                        LandmarkPrior, Outline, PolarGridTemplate, RobotSpec, SensorSpec,
@@ -152,12 +152,15 @@ def _covariance(node):
 
 
 def _dp(node):
-    f = node.mapping(required=("rho", "gamma"), optional=("tolerance", "objective"))
+    f = node.mapping(required=("rho", "gamma"),
+                     optional=("tolerance", "objective", "observe", "allow_stay"))
     tol = f["tolerance"].number(lo=0.0, hi=1.0, lo_open=True) if "tolerance" in f else 1e-9
     objective = f["objective"].string(choices=OBJECTIVES) if "objective" in f else "paper"
+    observe = f["observe"].string(choices=OBSERVE) if "observe" in f else "destination"
+    allow_stay = f["allow_stay"].boolean() if "allow_stay" in f else True
     return DPSpec(rho=f["rho"].number(lo=0.0, hi=1.0),
                   gamma=f["gamma"].number(lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-                  tolerance=tol, objective=objective)
+                  tolerance=tol, objective=objective, observe=observe, allow_stay=allow_stay)
 
 
 def _clustering(node):

@@ -19,7 +19,13 @@ Measurement models (``noise``):
     pixel noise but not the rounding), while views from other poses round differently. At
     40 baselines a 1024 px, 70° rig sees a disparity of 18 px, so half a pixel of rounding
     is 1.1 baselines of depth against a depth standard deviation of 0.62 from ``P``: the
-    "significant bias in the viewing direction" of §VI-A.
+    "significant bias in the viewing direction" of §VI-A. The pixel noise dithers the
+    rounding (``P`` has standard deviations of 0.36-0.53 px), so repeated views still
+    average part of it away.
+``"rounded"``
+    The rounding alone, without pixel noise: a deterministic function of the pose and the
+    true position (a noise-free simulated camera). A repeated view from one pose returns
+    the same measurement and removes nothing.
 
 Every model drops a measurement whose noisy pixels leave an image or whose disparity is
 below ``camera.min_disparity_px`` (no detection), as the planning model does.
@@ -32,7 +38,7 @@ from .stereo import look_at_rotation, measurement_covariance, planar_block, proj
 
 __all__ = ["NOISES", "simulate", "filter_errors"]
 
-NOISES = ("pixel", "gaussian", "quantized")
+NOISES = ("pixel", "gaussian", "quantized", "rounded")
 
 
 def _check(noise, quantum_px):
@@ -57,9 +63,9 @@ def simulate(camera, pixel_cov, cam_pos, aim, truth, rng, noise="pixel", quantum
     truth : ndarray, shape ``(R, 3)``
         True landmark position of every run.
     rng : numpy.random.Generator
-    noise : {"pixel", "gaussian", "quantized"}
+    noise : {"pixel", "gaussian", "quantized", "rounded"}
     quantum_px : float
-        Pixel grid step of ``"quantized"``.
+        Pixel grid step of ``"quantized"`` and ``"rounded"``.
 
     Returns
     -------
@@ -81,9 +87,10 @@ def simulate(camera, pixel_cov, cam_pos, aim, truth, rng, noise="pixel", quantum
     p_rig = (truth - c) @ rot
     front = p_rig[:, 2] > 0
     safe = np.where(front[:, None], p_rig, np.array([0.0, 0.0, 1.0]))
-    pix = project(safe, camera.focal_px, camera.baseline) \
-        + rng.standard_normal((len(truth), 3)) @ np.linalg.cholesky(pixel_cov).T
-    if noise == "quantized":
+    pix = project(safe, camera.focal_px, camera.baseline)
+    if noise != "rounded":
+        pix = pix + rng.standard_normal((len(truth), 3)) @ np.linalg.cholesky(pixel_cov).T
+    if noise in ("quantized", "rounded"):
         off = np.array([camera.cx, camera.cx, camera.cy])
         pix = np.round((pix + off) / quantum_px) * quantum_px - off
     disp = pix[:, 0] - pix[:, 1]
