@@ -46,3 +46,26 @@ def test_table_and_figures(tmp_path, capsys):
 def test_bad_rho_is_a_clean_error(capsys):
     assert cli.main(["local", "--rho", "1.5", "--no-figures"]) == 2
     assert "rho" in capsys.readouterr().err
+
+
+def test_scored_table_next_to_the_paper(capsys):
+    status = cli.main(["local", "--preset", "paper-vi-a", "--no-figures", "--score", "empirical",
+                       "--noise", "rounded", "--horizon", "6", "--runs", "20"])
+    assert status == 0
+    text = capsys.readouterr().out
+    assert "Table I scored by the empirical rule (noise rounded, 6 steps" in text
+    assert "optimal / closer: ours" in text and "paper 1.145" in text
+
+
+def test_scored_json_and_bad_score_arguments(capsys):
+    import contextlib
+    import io
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert cli.main(["local", "--json", "--no-figures", "--score", "exact", "--horizon",
+                         "5"]) == 0
+    doc = json.loads(out.getvalue())
+    assert doc["scored"]["rule"] == "exact" and doc["scored"]["horizon"] == 5
+    assert set(doc["scored"]["rewards"]) == {"optimal", "closer", "static", "circle", "random"}
+    assert cli.main(["local", "--no-figures", "--score", "exact", "--horizon", "0"]) == 2
+    assert "--horizon" in capsys.readouterr().err

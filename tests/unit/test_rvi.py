@@ -268,3 +268,63 @@ def test_build_problem_from_shells_and_range_band():
         rvi.build_rvi_problem(spaces, means, prior, cam, P_R1, 1e-3, range_band=(5.0, 1.0))
     with pytest.raises(PlannerConfigError):
         rvi.build_rvi_problem(spaces[:1], means, prior, cam, P_R1, 1e-3)
+
+
+# --------------------------------------------------------------------------- issue 15 options
+@pytest.mark.parametrize("seed, n", [(4, 2), (5, 3)])
+def test_rms_cost_rvi_equals_exhaustive_search(seed, n):
+    p = _tiny_problem(seed, n_poses=3, n=n, cost="rms")
+    for horizon in (1, 2, 3):
+        res = rvi.rvi_search(p, 0, 0, horizon)
+        want, _ = _brute_force(p, 0, horizon)
+        assert res.cost == pytest.approx(want, rel=1e-12)
+    np.testing.assert_allclose(rvi.cost_of(np.eye(2) * 4.0, "rms"), np.sqrt(8.0))
+
+
+def test_candidate_subset_restricts_every_step():
+    p = _tiny_problem(6, n_poses=5, travel=0.01)
+    sub = [1, 3]
+    res = rvi.rvi_search(p, 0, 0, 3, candidates=sub)
+    assert set(res.poses[1:].tolist()) <= set(sub) and res.poses[0] == 0
+    best = np.inf
+    for seq in itertools.product(sub, repeat=3):
+        best = min(best, _seq_cost(p, 0, seq, p.prior_covs[0])[0])
+    assert res.cost == pytest.approx(best, rel=1e-12)
+    with pytest.raises(PlannerConfigError, match="candidates"):
+        rvi.rvi_search(p, 0, 0, 2, candidates=[7])
+
+
+def test_memory_budget_stops_a_search_before_the_step_that_would_pass_it():
+    p = _tiny_problem(7, n_poses=4)
+    need = rvi.step_bytes(4, 4, 2)                 # step 2: 4 retained x 4 poses
+    assert need == 4 * 4 * 8 * (3 * 4 + 8)
+    with pytest.raises(SolverError, match="memory budget"):
+        rvi.rvi_search(p, 0, 0, 3, memory_budget=need - 1)
+    rvi.rvi_search(p, 0, 0, 1, memory_budget=need - 1)      # one step fits
+    with pytest.raises(PlannerConfigError, match="memory_budget"):
+        rvi.rvi_search(p, 0, 0, 1, memory_budget=-1.0)
+
+
+def test_mission_selected_candidates_and_budgets():
+    p = _line_problem()
+    owners = np.where(p.positions[:, 0] < 4.0, 0, 1)
+    p2 = rvi.RviProblem(p.positions, p.q, p.visible, p.prior_covs, p.landmarks, p.threshold,
+                        p.travel_weight, owners=owners)
+    mission = rvi_mission.rvi_plan(p2, 6, horizon=2, candidates="selected")
+    assert mission.finished.all()
+    for w, t in zip(mission.poses[1:], mission.targets[1:]):
+        assert owners[w] == t                       # every step stays on the selected space
+    with pytest.raises(SolverError, match="time budget"):
+        rvi_mission.rvi_plan(p2, 6, horizon=2, time_budget=1e-9)
+    with pytest.raises(PlannerConfigError, match="candidates"):
+        rvi_mission.rvi_plan(p2, 6, horizon=2, candidates="nearby")
+    with pytest.raises(PlannerConfigError, match="owners"):
+        rvi.RviProblem(p.positions, p.q, p.visible, p.prior_covs, p.landmarks, p.threshold,
+                       owners=np.full(len(p.positions), 5))
+    # built problems know which landmark owns each pose
+    cam = StereoCamera.from_fov(1024, 1024, 70.0)
+    means = np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 0.0]])
+    spaces = [hemispherical_shells(mu, 10, (20.0, 40.0)) for mu in means]
+    built = rvi.build_rvi_problem(spaces, means, np.repeat(np.eye(3)[None], 2, axis=0), cam,
+                                  P_R1, 1e-3)
+    assert built.owners.tolist() == [0] * 10 + [1] * 10

@@ -102,7 +102,7 @@ def test_document_is_echoed_unchanged_and_independent():
 
 @pytest.mark.parametrize("name", shipped_scenarios())
 def test_every_shipped_scenario_loads(name):
-    assert name in ("vi-a-single", "vi-b-queens", "vi-c-team", "vii-lab")
+    assert name in ("vi-a-single", "vi-b-queens", "vi-b-queens-stereo", "vi-c-team", "vii-lab")
     s = load_scenario(name)
     assert s.name == name
     assert len(s.landmarks) >= 1
@@ -112,7 +112,38 @@ def test_every_shipped_scenario_loads(name):
 
 
 def test_shipped_list():
-    assert shipped_scenarios() == ["vi-a-single", "vi-b-queens", "vi-c-team", "vii-lab"]
+    assert shipped_scenarios() == ["vi-a-single", "vi-b-queens", "vi-b-queens-stereo", "vi-c-team",
+                                   "vii-lab"]
+
+
+def test_queens_stereo_differs_from_queens_only_in_the_planner_options():
+    a, b = load_scenario("vi-b-queens"), load_scenario("vi-b-queens-stereo")
+    np.testing.assert_array_equal(a.means, b.means)
+    np.testing.assert_array_equal(a.covariances, b.covariances)
+    assert (a.dp.rho, a.dp.gamma) == (b.dp.rho, b.dp.gamma)
+    assert (a.dp.objective, b.dp.objective) == ("paper", "running")
+    assert (b.covariance.rounding, b.covariance.exact_depth) == ("cover", 1)
+    assert a.covariance.exact_depth == 0
+
+
+def test_optional_dp_and_covariance_keys_are_validated():
+    doc = _doc()
+    doc["dp"]["objective"] = "greedy"
+    with pytest.raises(PlannerConfigError, match="dp.objective"):
+        load_scenario(doc)
+    doc = _doc()
+    doc["dp"]["observe"] = "after"
+    with pytest.raises(PlannerConfigError, match="dp.observe"):
+        load_scenario(doc)
+    doc = _doc()
+    doc["covariance"]["exact_depth"] = 3
+    with pytest.raises(PlannerConfigError, match="covariance.exact_depth"):
+        load_scenario(doc)
+    doc = _doc()
+    doc["dp"].update({"observe": "origin", "allow_stay": False})
+    doc["covariance"].update({"rounding": "cover", "exact_depth": 2})
+    s = load_scenario(doc)
+    assert (s.dp.observe, s.dp.allow_stay, s.covariance.exact_depth) == ("origin", False, 2)
 
 
 def test_vi_a_matches_the_paper_vi_a_preset():

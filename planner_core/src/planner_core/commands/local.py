@@ -2,12 +2,17 @@
 
 Prints the Table I comparison (optimal / closer / static / circle / random, discounted
 eq. 3 reward from the same start state, next to the paper's values) and writes the
-figures ``fig4_rho_sweep.png`` and ``fig5_trajectory.png`` into ``--out``. With
-``--json`` stdout holds exactly one JSON object::
+figures ``fig4_rho_sweep.png`` and ``fig5_trajectory.png`` into ``--out``. The default
+scores every policy on the DP's own tables; ``--score exact`` (exact KF covariance) or
+``--score empirical`` (Monte-Carlo MSE under ``--noise``, e.g. ``quantized`` stereo)
+also print Table I scored by that rule for every policy over the same horizon
+(:mod:`planner_core.table_one`). With ``--json`` stdout holds exactly one JSON object::
 
     {"states": int, "solve_seconds": float,
      "rewards": {"optimal": float, "closer": float, "static": float, "circle": float,
-                 "random": float}}
+                 "random": float},
+     "scored": {"rule": str, "noise": str, "horizon": int, "rewards": {...}}   # with --score
+    }
 
 Progress bars (tqdm) and logs go to stderr.
 """
@@ -19,7 +24,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..heuristics import HEURISTICS, compare, start_pose
+from ..heuristics import HEURISTICS, compare, horizon_cap, start_pose
+from ..stereo_sim import NOISES
+from ..table_one import score_policies
 from ..local_dp import TransitionTables, measurement_table, solve_local
 from ..presets import get_preset, local_problem, preset_names
 
@@ -46,6 +53,15 @@ def add_arguments(parser):
                         help="skip the rho sweep and the figures")
     parser.add_argument("--tol", type=float, default=1e-9,
                         help="value-iteration tolerance (sup-norm Bellman residual)")
+    parser.add_argument("--score", choices=("model", "exact", "empirical"), default="model",
+                        help="also score every policy by this rule (default: only the DP's own "
+                             "tables); see planner_core.table_one")
+    parser.add_argument("--noise", choices=NOISES, default="quantized",
+                        help="measurement model of --score empirical (default quantized)")
+    parser.add_argument("--horizon", type=int, default=None,
+                        help="steps scored by --score (default: gamma^H <= 1e-3)")
+    parser.add_argument("--runs", type=int, default=200,
+                        help="Monte-Carlo runs of --score empirical (default 200)")
 
 
 def _sweep(problem, tables, w0, rhos, tol):
@@ -78,8 +94,29 @@ def _table(scores, paper, rho):
     return "\n".join(lines)
 
 
+def _scored_table(scored, paper, rule, noise, horizon):
+    paper = dict(paper)
+    head = f"noise {noise}, " if rule == "empirical" else ""
+    lines = [f"Table I scored by the {rule} rule ({head}{horizon} steps, every policy from the "
+             f"same start)", f"{'method':10} {'reward':>12} {'paper':>8}"]
+    for name in ("optimal",) + HEURISTICS:
+        s = scored[name]
+        extra = f"  (+- {s.reward_std:.3g} over seeds)" if s.reward_std else ""
+        ref = f"{paper[name]:8.2f}" if name in paper else f"{'-':>8}"
+        lines.append(f"{name:10} {s.reward:12.5g} {ref}{extra}")
+    if paper:
+        lines.append(f"optimal / closer: ours {scored['optimal'].reward / scored['closer'].reward:.3f}"
+                     f", paper {paper['optimal'] / paper['closer']:.3f}")
+    return "\n".join(lines)
+
+
 def run(args):
     """Run the command; returns the exit status."""
+    from ..errors import PlannerConfigError
+    if args.horizon is not None and args.horizon < 1:
+        raise PlannerConfigError("--horizon", f"must be >= 1, got {args.horizon}")
+    if args.runs < 1:
+        raise PlannerConfigError("--runs", f"must be >= 1, got {args.runs}")
     preset = get_preset(args.preset)
     overrides = {} if args.rho is None else {"rho": args.rho}
     problem = local_problem(preset, **overrides)
@@ -95,9 +132,18 @@ def run(args):
     if preset.paper_rewards and args.rho is None and sol.rho > 0.5:
         alt_sol = solve_local(replace(problem, rho=1.0 - sol.rho), tol=args.tol, tables=tables)
         alt = (alt_sol, compare(alt_sol, w0))
+    scored, horizon = None, None
+    if args.score != "model":
+        horizon = args.horizon or horizon_cap(sol.gamma, 1e-3)
+        scored = score_policies(problem, sol, args.score, args.noise, horizon=horizon,
+                                runs=args.runs, w0=w0)
     if args.json:
-        print(json.dumps({"states": int(sol.n_states), "solve_seconds": float(sol.solve_seconds),
-                          "rewards": rewards}))
+        doc = {"states": int(sol.n_states), "solve_seconds": float(sol.solve_seconds),
+               "rewards": rewards}
+        if scored is not None:
+            doc["scored"] = {"rule": args.score, "noise": args.noise, "horizon": int(horizon),
+                             "rewards": {k: float(v.reward) for k, v in scored.items()}}
+        print(json.dumps(doc))
     else:
         ro = scores["optimal"].rollout
         print(f"preset {preset.name}: {preset.description}")
@@ -114,6 +160,9 @@ def run(args):
                   f"The paper calls rho the 'uncertainty reduction gain'; its Table I magnitudes fit "
                   f"eq. 3 with rho = 1 - {sol.rho:g} = {alt[0].rho:g}:")
             print(_table(alt[1], preset.paper_rewards, alt[0].rho))
+        if scored is not None:
+            print()
+            print(_scored_table(scored, preset.paper_rewards, args.score, args.noise, horizon))
     if not args.no_figures:
         from ..local_plots import plot_rho_sweep, plot_trajectory
         out = pathlib.Path(args.out or f"runs/local-{preset.name}")
