@@ -22,7 +22,9 @@ A cluster has ``M`` landmarks, each with a solved local DP (:class:`LocalSolutio
   ``j'``, so that symmetric layouts do not depend on rounding), next ``(v - {i}, ℓ, j', 0)``.
   Every step is discounted by ``γ``. Switches to landmarks already left (``v_ℓ = 0``) are not
   offered: they could not gain sensing reward (the paper's R_C) and are pure detours, so each
-  landmark is sensed in at most one contiguous visit.
+  landmark is sensed in at most one contiguous visit. (A detour could only pay by landing on
+  a better entry point of the next landmark; :mod:`planner_core.cluster_revisits` bounds
+  that gain from above by a relaxed DP that may enter any entry point.)
 
 Running objective
 -----------------
