@@ -26,7 +26,7 @@ from planner_core.cluster_dp import solve_cluster
 from planner_core.errors import SolverError
 
 HORIZONS = (1, 2, 3, 4, 6, 8, 12)
-TIME_BUDGET_S = 900.0
+TIME_BUDGET_S = 300.0
 MEMORY_BUDGET = 4 * 2 ** 30
 ALL_ENTRIES_HORIZON = 1
 RUNS = 100
