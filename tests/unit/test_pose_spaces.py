@@ -159,3 +159,15 @@ def test_pose_space_validation(positions, boundary, field):
     with pytest.raises(PlannerConfigError) as err:
         PoseSpace(positions, np.zeros(positions.shape[1] if positions.ndim == 2 else 2), "custom", boundary)
     assert err.value.field == field
+
+
+def test_pose_spaces_larger_than_max_poses_are_configuration_errors():
+    from planner_core.errors import PlannerConfigError
+    from planner_core.pose_spaces import MAX_POSES, hemispherical_shells, polar_grid
+    with pytest.raises(PlannerConfigError, match="pose_space.step_deg"):
+        polar_grid([0.0, 0.0], 0.3, 0.5, 5, 3.6e-48, kind="section")
+    with pytest.raises(PlannerConfigError, match="pose_space.step_deg"):
+        polar_grid([0.0, 0.0], 0.3, 0.5, 5, 1e-3, kind="circle")
+    with pytest.raises(PlannerConfigError, match="pose_space.n_views"):
+        hemispherical_shells([0.0, 0.0, 0.0], n_views=MAX_POSES + 1)
+    assert polar_grid([0.0, 0.0], 0.3, 0.5, 5, 15.0, kind="circle").size == 5 * 24

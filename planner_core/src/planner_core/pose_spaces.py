@@ -17,7 +17,13 @@ from scipy.spatial import ConvexHull, QhullError
 
 from .errors import PlannerConfigError
 
-__all__ = ["PoseSpace", "hemispherical_shells", "polar_grid", "hull_boundary", "shell_counts"]
+__all__ = ["PoseSpace", "hemispherical_shells", "polar_grid", "hull_boundary", "shell_counts",
+           "MAX_POSES"]
+
+#: Largest pose space accepted (a local DP keeps ``N_W x N_W`` distances and
+#: ``N_C x N_W`` tables; §VI uses 177 poses, §VII about 100). Larger requests are
+#: configuration errors, not memory exhaustion.
+MAX_POSES = 10_000
 
 #: Golden angle, rad (Fibonacci spiral).
 _GOLDEN = np.pi * (3.0 - np.sqrt(5.0))
@@ -182,8 +188,9 @@ def hemispherical_shells(center, n_views=177, radii=(20.0, 24.0, 28.0, 32.0, 36.
     radii = np.asarray(radii, dtype=float).reshape(-1)
     if radii.size == 0 or not np.all(np.isfinite(radii)) or np.any(radii <= 0):
         raise PlannerConfigError("pose_space.radii", "must be a non-empty list of positive radii")
-    if not (isinstance(n_views, (int, np.integer)) and n_views >= 1):
-        raise PlannerConfigError("pose_space.n_views", f"must be a positive integer, got {n_views!r}")
+    if not (isinstance(n_views, (int, np.integer)) and 1 <= n_views <= MAX_POSES):
+        raise PlannerConfigError("pose_space.n_views", f"must be an integer in [1, {MAX_POSES}], "
+                                                       f"got {n_views!r}")
     rng = np.random.default_rng(seed)
     offsets = rng.uniform(0.0, 2.0 * np.pi, size=radii.size)
     pts, rad = [], []
@@ -243,16 +250,22 @@ def polar_grid(center, r_min=0.30, r_max=0.50, n_radii=5, step_deg=15.0, kind="c
     if not np.isfinite(camera_height):
         raise PlannerConfigError("pose_space.camera_height", "must be finite")
     if kind == "circle":
-        n_ang = max(int(round(360.0 / step_deg)), 1)
-        angles = heading_deg + step_deg * np.arange(n_ang)
+        span = 360.0
     elif kind in ("section", "semicircle"):
         span = 180.0 if kind == "semicircle" else section_deg
         if not (np.isfinite(span) and 0 < span <= 360):
             raise PlannerConfigError("pose_space.section_deg", f"must be in (0, 360], got {span!r}")
-        n_ang = int(np.floor(span / step_deg + 1e-9)) + 1
-        angles = heading_deg - span / 2.0 + step_deg * np.arange(n_ang)
     else:
         raise PlannerConfigError("pose_space.kind", f"must be section, semicircle or circle, got {kind!r}")
+    if n_radii * (span / step_deg + 1.0) > MAX_POSES:
+        raise PlannerConfigError("pose_space.step_deg", f"{n_radii} radii at {step_deg!r} degree "
+                                                        f"steps exceed {MAX_POSES} poses")
+    if kind == "circle":
+        n_ang = max(int(round(360.0 / step_deg)), 1)
+        angles = heading_deg + step_deg * np.arange(n_ang)
+    else:
+        n_ang = int(np.floor(span / step_deg + 1e-9)) + 1
+        angles = heading_deg - span / 2.0 + step_deg * np.arange(n_ang)
     radii = np.linspace(r_min, r_max, n_radii)
     a = np.deg2rad(angles)[:, None]
     x = (radii[None, :] * np.cos(a)).reshape(-1)
