@@ -32,7 +32,14 @@ def scenario_params(scenario):
         cov["direction_rule"] = c.direction_rule
     if c.rounding != "linear":
         cov["rounding"] = c.rounding
+    if c.exact_depth:
+        cov["exact_depth"] = c.exact_depth
+    dp = scenario.dp           # the optional DP rules are recorded when not the defaults
+    extra = {k: v for k, v, default in (("objective", dp.objective, "paper"),
+                                        ("observe", dp.observe, "destination"),
+                                        ("allow_stay", dp.allow_stay, True)) if v != default}
     return {
+        **extra,
         "units": scenario.units,
         "dimension": scenario.dimension,
         "rho": scenario.dp.rho,
