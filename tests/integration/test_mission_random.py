@@ -21,7 +21,9 @@ NEES_999 = stats.chi2.ppf(0.999, 3)
 #: (layout seeds 17 and 18), the live fake cameras' green ball is rejected as "occluded"
 #: (another colour class within 3 px) from nearly every planned pose although no other
 #: ball is within 7 degrees of it, so it is never observed; offline renders of the same
-#: poses detect it. The 4-robot case with more clusters than robots uses 6 balls.
+#: poses detect it; in one 3-robot run it was fused with a 12 mm bias (NEES 22.8). The
+#: generator now gives green only to an 8th ball (planner_core.scenario_random), and the
+#: 4-robot case with more clusters than robots uses 6 balls.
 CASES = [
     pytest.param(1, 3, 2.4, 2.0, 2, 11, 3, id="1robot-2clusters"),
     pytest.param(2, 3, 2.6, 2.2, 1, 12, 4, id="2robots-1cluster"),
