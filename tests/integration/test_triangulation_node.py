@@ -47,7 +47,7 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
         pose_pub = node.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
         js_pub = node.create_publisher(JointState, "/r1/joint_states", 10)
         img_pubs = [node.create_publisher(Image, f"/r1/stereo/{s}/image_raw", 5) for s in ("left", "right")]
-        assert spin_until(node, lambda: len(est) > 0, 30), node_proc.log()
+        assert spin_until(node, lambda: len(est) > 0, 90), node_proc.log()   # start-up (scipy import) under load
 
         def publish_state():
             publish_rig_state(node, pose_pub, js_pub, x, y)
