@@ -2,10 +2,7 @@
 simulated Create's pty), r2 a Create 3 (create3_bridge to the fake world's fake Create 3)."""
 import pytest
 
-from rosutil import ROOT
-from test_mission import NEES_999, run_mission
-
-MIXED_TEAM = ROOT / "ros2_ws" / "src" / "dhc_bringup" / "config" / "lab_fake_mixed_team.yaml"
+from missionutil import MIXED_TEAM, NEES_999, run_mission, wheel_drop_mid_mission
 
 
 @pytest.mark.slow
@@ -33,49 +30,12 @@ def test_mixed_create2_create3_team_completes_the_lab_mission(ros_domain, tmp_pa
 
 def test_wheel_drop_stops_the_create3_mid_mission_without_crashing_any_node(ros_domain, tmp_path):
     """As test_mission.test_wheel_drop_stops_one_robot_without_crashing_any_node, on the Create 3."""
-    import math
-
-    import rclpy
-    from dhc_bringup import team as team_mod
-    from dhc_bringup.launcher import Supervisor
-    from dhc_bringup.mission_setup import ensure_bundle, ensure_fake_bias
     from dhc_interfaces.msg import CreateHazards
-    from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import String
-
-    from rosutil import spin_until
-    run = tmp_path / "run"
-    run.mkdir()
-    team = team_mod.load_team(MIXED_TEAM)
-    bundle = ensure_bundle(team, run)
-    specs = team_mod.node_specs(team, bundle, run)
-    specs = team_mod.node_specs(team, bundle, run, extra=ensure_fake_bias(specs, run))
-    sup = Supervisor(specs, run).start()
-    rclpy.init()
-    node = rclpy.create_node("hazard_test")
-    try:
-        hz, poses = [], []
-        node.create_subscription(CreateHazards, "/r2/hazards", hz.append, 10)
-        node.create_subscription(PoseStamped, "/r2/fake/base_truth", poses.append, 10)
-        fault = node.create_publisher(String, "/fake_world/fault", 10)
-        assert spin_until(node, lambda: len(poses) > 0, 60)
-        start = poses[-1].pose.position
-        assert spin_until(node, lambda: math.dist((start.x, start.y), (poses[-1].pose.position.x,
-                                                                        poses[-1].pose.position.y)) > 0.05, 90)
-        for _ in range(5):
-            fault.publish(String(data="r2 wheel_drop 1"))
-            spin_until(node, lambda: False, 0.1)
-        assert spin_until(node, lambda: hz and hz[-1].oi_mode == CreateHazards.OI_MODE_PASSIVE, 10)
-        assert hz[-1].stop_reason == "wheel drop" and hz[-1].wheel_drop_left and hz[-1].wheel_drop_right
-        spin_until(node, lambda: False, 0.5)
-        p0 = poses[-1].pose.position
-        spin_until(node, lambda: False, 3.0)
-        p1 = poses[-1].pose.position
-        assert math.dist((p0.x, p0.y), (p1.x, p1.y)) < 0.005       # r2 stays stopped
-        assert sorted(sup.alive()) == sorted(n.label for n in sup.nodes)   # nothing crashed
-        assert "Create 3 stopped: wheel drop" in (run / "logs" / "r2__create3_bridge.log").read_text()
-    finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        codes = sup.stop()
-    assert all(c == 0 for c in codes.values()), codes
+    r = wheel_drop_mid_mission(MIXED_TEAM, "r2", "create3_bridge", tmp_path / "run")
+    last = r.hazards[-1]
+    assert last.oi_mode == CreateHazards.OI_MODE_PASSIVE
+    assert last.stop_reason == "wheel drop" and last.wheel_drop_left and last.wheel_drop_right
+    assert r.drift_m < 0.005                                    # r2 stays stopped
+    assert r.all_alive                                          # nothing crashed
+    assert "Create 3 stopped: wheel drop" in r.log
+    assert all(c == 0 for c in r.exit_codes.values()), r.exit_codes

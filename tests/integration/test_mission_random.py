@@ -6,15 +6,10 @@ scenario random``) inside the test; every run must exit 0 with every cluster sen
 exactly one robot, every landmark observed, a mean error <= 3 cm and every NEES below
 the 99.9 % chi-square quantile (3 dof).
 """
-import json
-import os
-import subprocess
-
 import pytest
 import yaml
-from scipy import stats
 
-NEES_999 = stats.chi2.ppf(0.999, 3)
+from missionutil import NEES_999, run_mission
 
 #: (robots, balls, room W, room H, clusters, layout seed, world seed)
 #: Known failure, left out: with 7 balls (the purple one added) in a 3.6 m x 3.0 m room
@@ -49,11 +44,8 @@ def make_layout(tmp_path, robots, balls, w, h, clusters, seed, world_seed):
 
 
 def run(team, run_dir, *extra, time_limit=300):
-    from rosutil import node_executable
-    cmd = [str(node_executable("dhc_bringup", "dhc-mission")), "--team", str(team), "--run-dir", str(run_dir),
-           "--time-limit", str(time_limit), *extra]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=time_limit + 60, env=os.environ.copy())
-    summary = json.loads((run_dir / "summary.json").read_text())   # always written
+    proc, summary = run_mission(team, run_dir, *extra, time_limit=time_limit, timeout=time_limit + 60)
+    assert summary is not None, (proc.stdout[-3000:], proc.stderr[-3000:])   # always written
     return proc, summary
 
 

@@ -22,6 +22,8 @@ class Slow(Node):
         self.create_subscription(Float64, "x", lambda m: None, RELIABLE)
         self.create_timer(0.01, lambda: self.pub.publish(Float64(data=1.0)))
         self.create_timer(0.05, self._slow)
+        if MODE == "slow":
+            self.teardown_bound_s = 20.0     # e.g. the recorder writing a bag's metadata
         print("ready", flush=True)
 
     def _slow(self):
@@ -33,6 +35,8 @@ class Slow(Node):
         print(f"exit hook: callback running={self.busy.is_set()}", flush=True)
         if MODE == "hang":
             time.sleep(60)
+        if MODE == "slow":
+            time.sleep(11)
 
 run_node(Slow, None, threads=2)
 """
@@ -67,6 +71,19 @@ def test_a_hanging_exit_hook_is_ended_with_its_stacks(ros_domain, tmp_path):
     assert proc.returncode == 1
     assert TEARDOWN_BOUND_S - 1 < time.monotonic() - t0 < TEARDOWN_BOUND_S + 15
     assert "Timeout" in err and "on_process_exit" in err          # faulthandler names the culprit
+
+
+def test_a_node_may_extend_its_teardown_bound(ros_domain, tmp_path):
+    """A node with ``teardown_bound_s`` 20 s finishes an 11 s exit hook (default bound 8 s)."""
+    from dhc_ros_util import TEARDOWN_BOUND_S
+    assert TEARDOWN_BOUND_S < 11
+    proc = start(tmp_path, "slow")
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert time.monotonic() - t0 >= 11
+    assert "exit hook" in out and "Timeout" not in err
 
 
 def test_sigusr1_dumps_the_stacks_and_the_node_keeps_running(ros_domain, tmp_path):

@@ -179,6 +179,52 @@ def test_inputs_missing_from_the_bag_are_named(demo, tmp_path, capsys):
     assert f"pair {last // 10 ** 9}.000000000: replay fused nothing" in capsys.readouterr().out
 
 
+def _restamp_pose(bag, dst, station, new_offset_ms):
+    """Copy ``bag`` with the mocap pose stamped at ``station``'s capture re-stamped by
+    ``new_offset_ms`` (None: left out), as a bag that lost or shifted one sample."""
+    from test_replay import T0_NS
+    t_cap = T0_NS + (station + 1) * 1_000_000_000
+
+    def edit(topic, msgtype, msg, ts):
+        if msgtype == "geometry_msgs/msg/PoseStamped" and \
+                msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec == t_cap:
+            if new_offset_ms is None:
+                return None
+            t = t_cap + new_offset_ms * 1_000_000
+            msg.header.stamp.sec, msg.header.stamp.nanosec = t // 10 ** 9, t % 10 ** 9
+        return msgtype, msg
+    return rewrite(bag, dst, transform=edit), t_cap
+
+
+def test_a_pose_the_recorder_lost_is_named_with_its_pair(demo, capsys):
+    """The robot fused station 2 with the pose stamped at the capture, which the bag lacks:
+    the replay takes the one 100 ms older, and names the pair and the lost sample."""
+    run, bag, est = demo
+    target, t_cap = _restamp_pose(bag, run / "bag_lost_pose", 2, None)
+    res = replay_bag(target)
+    assert not res.matches_recorded(TOL)
+    (d,) = res.pair_differences
+    assert d["stamp_ns"] == t_cap and d["replayed"] == d["recorded"] != []
+    assert "the robot used a mocap/pose sample that is not in the bag (the recorder lost it" in d["reason"]
+    assert replay_cli.main([str(target)]) == 1
+    assert f"pair {t_cap // 10 ** 9}.000000000: replay fused" in capsys.readouterr().out
+
+
+def test_a_pose_the_robot_did_not_have_is_named_with_its_pair(demo):
+    """In the bag the robot's pose of station 2 appears 150 ms before the capture and the
+    -100 ms sample is newer: the replay uses that one; the robot, which used the other, is
+    named as having used a sample 150 ms old while the bag holds 1 newer one."""
+    run, bag, est = demo
+    target, t_cap = _restamp_pose(bag, run / "bag_older_pose", 2, -150)
+    res = replay_bag(target)
+    assert not res.matches_recorded(TOL)
+    (d,) = res.pair_differences
+    assert d["stamp_ns"] == t_cap
+    assert ("the robot used the mocap/pose stamped 150.0 ms before the image, while the bag holds 1 newer "
+            "sample(s) at or before it: the robot's pose subscription lost them") in d["reason"]
+    assert "rig pose" in d["reason"] and "mm apart" in d["reason"]
+
+
 # ----------------------------------------------------------------------------- storage and compression
 @pytest.mark.parametrize("storage,compression", [
     ("sqlite3", None), ("sqlite3", CompressionMode.FILE), ("sqlite3", CompressionMode.MESSAGE),

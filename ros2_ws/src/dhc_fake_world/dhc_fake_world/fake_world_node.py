@@ -35,7 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray
-from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
+from dhc_ros_util import LATCHED, RELIABLE, SENSOR_STREAM, declare_parameters, run_node
 
 PARAMETERS = {
     "bundle_path": ("", "policy bundle whose landmark priors the truth is drawn from"),
@@ -106,7 +106,7 @@ class FakeWorld(Node):
         self.pubs = {}
         for name in names:
             self.pubs[name] = (
-                self.create_publisher(PoseStamped, f"/{name}/mocap/pose", RELIABLE),
+                self.create_publisher(PoseStamped, f"/{name}/mocap/pose", SENSOR_STREAM),
                 self.create_publisher(PoseStamped, f"/{name}/fake/base_truth", RELIABLE),
                 self.create_publisher(JointState, f"/{name}/fake/pan_truth", RELIABLE),
             )

@@ -21,3 +21,5 @@ bag_recorder:
   flush_period_s: 1.0
   # 'TOPIC TYPE [latched]' entries subscribed at start, before any publisher exists, so their first messages are not lost to discovery delays
   expected_topics: ['']
+  # longest the shutdown may take to write the queued messages and the bag's metadata before the process dumps its stacks and exits 1 [s] (dhc-mission sends SIGKILL 18 s after SIGINT)
+  close_timeout_s: 15.0

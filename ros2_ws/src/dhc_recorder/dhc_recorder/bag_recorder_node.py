@@ -45,6 +45,9 @@ PARAMETERS = {
     "flush_period_s": (1.0, "write buffered messages to disk at least this often [s]; 0 = only at close"),
     "expected_topics": ([""], "'TOPIC TYPE [latched]' entries subscribed at start, before any publisher "
                               "exists, so their first messages are not lost to discovery delays"),
+    "close_timeout_s": (15.0, "longest the shutdown may take to write the queued messages and the bag's "
+                              "metadata before the process dumps its stacks and exits 1 [s] (dhc-mission "
+                              "sends SIGKILL 18 s after SIGINT)"),
 }
 
 
@@ -54,6 +57,7 @@ class BagRecorder(Node):
     def __init__(self):
         super().__init__("bag_recorder")
         self.p = declare_parameters(self, PARAMETERS)
+        self.teardown_bound_s = float(self.p["close_timeout_s"])     # read by dhc_ros_util.run_node
         out = self.p["output_dir"] or f"bag_{time.strftime('%Y%m%d-%H%M%S')}"
         self.wants = TopicSelector(self.p["topics"], self.p["exclude"], self.p["include_hidden"])
         self.writer = BagWriter(pathlib.Path(out).resolve(), TypeLibrary(), storage=self.p["storage"],

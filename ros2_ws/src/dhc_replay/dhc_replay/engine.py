@@ -34,7 +34,8 @@ from dhc_triangulation.estimator import StampedHistory, pan_from_joint_state, st
 
 from .estimator_setup import (build_estimator, calibration_difference, calibration_from_camera_info,
                               priors_from_bundle, priors_from_estimates, resolve_run_params)
-from .pairs import _pair_differences, image_array, image_pairs, robot_ready_ns  # noqa: F401 (API)
+from .differences import InputSamples, fused_of_observation, pair_differences, quaternion_matrix  # noqa: F401 (API)
+from .pairs import image_array, image_pairs, robot_ready_ns  # noqa: F401 (API)
 from .topics import DEFAULT_TOPICS, TopicMap, collect, select_robot, topics_of_type  # noqa: F401 (API)
 
 #: Topic suffixes under a robot namespace (``/<robot>/<suffix>``), the defaults of :class:`TopicMap`.
@@ -48,25 +49,6 @@ def split_topic(topic):
     if len(parts) == 2 and parts[1] in _KIND_OF_SUFFIX:
         return parts[0], _KIND_OF_SUFFIX[parts[1]]
     return None
-
-
-def quaternion_matrix(q):
-    """Rotation matrix ``(3, 3)`` of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q.x, q.y, q.z, q.w
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def fused_of_observation(msg):
-    """:class:`dhc_triangulation.estimator.Fused` of a decoded StereoObservation."""
-    from dhc_triangulation.estimator import Fused
-    p, rp = msg.point, msg.rig_pose
-    return Fused(int(msg.landmark_id), str(msg.color), np.array([p.x, p.y, p.z], dtype=float),
-                 np.asarray(msg.covariance, dtype=float).reshape(3, 3),
-                 np.asarray(msg.raw_pixels, dtype=float), np.asarray(msg.corrected_pixels, dtype=float),
-                 quaternion_matrix(rp.orientation),
-                 np.array([rp.position.x, rp.position.y, rp.position.z], dtype=float), stamp_ns(msg.header))
 
 
 def estimates_of_message(msg):
@@ -433,7 +415,9 @@ def _replay_images(setup, kinds, decode, result, pacer, pose_lookup):
         out = setup.estimator.process_pair(left, right, pose, pan, key)
         result.pairs += 1
         result.fused += len(out.fused)
-        fused_at[key] = sorted(f.color for f in out.fused)
+        fused_at[key] = list(out.fused)
     result.skipped = dict(skipped)
-    result.pair_differences = _pair_differences(kinds, decode, fused_at, skipped_at, delays,
-                                                float(setup.params.get("input_wait_s", math.inf)) * 1e9)
+    samples = InputSamples(kinds, decode, setup.params.get("pan_joint", "pan_joint"))
+    result.pair_differences = pair_differences(kinds, decode, fused_at, skipped_at, delays,
+                                               float(setup.params.get("input_wait_s", math.inf)) * 1e9,
+                                               samples=samples, rig_of=setup.estimator.rig_pose)

@@ -4,10 +4,9 @@ The node decides a pair only from inputs stamped at or before it, once a pose an
 angle stamped at or after it have arrived (``input_wait_s``, like a tf2 message filter),
 so the same inputs give the same decisions; :func:`image_pairs` makes them from the
 stamps of a bag. :func:`robot_ready_ns` finds the pairs the robot provably never fused
-(recorded before it ran) and :func:`_pair_differences` names, pair by pair, where a
+(recorded before it ran); :mod:`dhc_replay.differences` names, pair by pair, where a
 replay and the robot's recorded observations part, and why.
 """
-import collections
 import math
 
 import numpy as np
@@ -59,54 +58,6 @@ def robot_ready_ns(kinds, decode, params, margin_s=1.0):
     if last is None:
         return None
     return last - int((float(params.get("input_wait_s", 1.0)) + margin_s) * 1e9)
-
-
-def _pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns=math.inf):
-    """Pairs whose fused observations differ from the recorded ``landmarks/observations``, and why."""
-    if not kinds.get("observations"):
-        return []
-    recorded = collections.defaultdict(list)
-    for _, raw in kinds["observations"]:
-        msg = decode(raw)
-        if msg is not None:
-            recorded[stamp_ns(msg.header)].append(str(msg.color))
-    first_est = min((raw.log_time_ns for _, raw in kinds.get("estimates", [])), default=None)
-    first_obs_log = min((raw.log_time_ns for _, raw in kinds["observations"]), default=None)
-    pair_log = {}
-    for kind in ("left", "right"):
-        for _, raw in kinds.get(kind, []):
-            msg = decode(raw)
-            if msg is not None:
-                t = stamp_ns(msg.header)
-                pair_log[t] = max(pair_log.get(t, 0), raw.log_time_ns)
-    out = []
-    for stamp in sorted(set(fused_at) | set(recorded) | set(skipped_at)):
-        mine, theirs = fused_at.get(stamp, []), sorted(recorded.get(stamp, []))
-        if mine == theirs:
-            continue
-        t_log = pair_log.get(stamp)
-        if stamp in skipped_at and theirs:
-            why = f"the replay skipped the pair ({skipped_at[stamp]}) but the robot fused it" + (
-                ": the bag lacks inputs the robot received (the recorder missed messages)"
-                if skipped_at[stamp].startswith("inputs_late") else "")
-        elif theirs and stamp not in pair_log:
-            why = "the robot fused a pair whose images are not in the bag"
-        elif mine and not theirs and first_est is not None and t_log is not None and t_log < first_est:
-            why = (f"the pair was recorded {(first_est - t_log) * 1e-9:.2f} s before the robot's first "
-                   f"landmarks/estimates: its triangulation_kf was not running yet")
-        elif mine and not theirs and first_obs_log is not None and t_log is not None and t_log < first_obs_log:
-            why = ("recorded before the first landmarks/observations message: the recorder may have "
-                   "subscribed to the observations late")
-        elif mine and not theirs and stamp in delay_at and delay_at[stamp] > wait_ns:
-            why = (f"the pose / pan stamped at or after the pair reached the recorder "
-                   f"{delay_at[stamp] * 1e-9:.2f} s after its images (input_wait_s {wait_ns * 1e-9:g} s): the "
-                   f"robot probably gave up waiting (inputs_late)")
-        elif mine and not theirs:
-            why = "the robot fused nothing from this pair (it did not receive it, or its inputs were late)"
-        else:
-            why = "the replay and the robot fused different balls (a different pose, pan or filter state)"
-        out.append({"stamp_ns": int(stamp), "replayed": mine, "recorded": theirs, "reason": why})
-    return out
 
 
 def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None, robot_ready_ns=None,
@@ -195,7 +146,7 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
         # The node waits (input_wait_s) for a pose and a pan stamped at or after the pair.
         # Only their absence is decidable from the bag: the recorder's receive times lag
         # the node's by an unknown amount under load, so a late arrival is not judged here
-        # (a pair that differs for that reason is named by _pair_differences).
+        # (a pair that differs for that reason is named by differences.pair_differences).
         late = [k for k in ("pose", "joints") if arrivals[k] and ready_at[k](key) == math.inf
                 and bag_end - pair[2] > wait_ns]
         if late:

@@ -18,6 +18,15 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=Relia
 #: Reliable stream with a short queue (commands, status, estimates).
 RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+#: Recorded sensor streams that a replay must see whole (motion-capture pose, joint states):
+#: reliable, with a history of 100 samples (2 s at 50 Hz) at the publisher and the
+#: subscriber. With the depth of :data:`RELIABLE` (10), a subscriber whose executor stalls
+#: for 0.2 s under load loses samples (the reader history overwrites them), and so does a
+#: slow reliable reader when the writer's history overwrites unacknowledged ones: the
+#: triangulation node then used a pose 105 ms older than the image where the bag held a
+#: newer one, and the recorder missed samples the node had (replays differing by 1-3 mm).
+SENSOR_STREAM = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
 #: Sensor data: best effort is the ROS convention, but our images are few and must not be
 #: lost, so the stereo pair uses RELIABLE with depth 5.
 IMAGES = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
@@ -98,8 +107,9 @@ def run_node(factory, args=None, threads=2):
        gdb; it held dhc-mission and the nodes for minutes). Peers drop the vanished
        participant when its lease expires (Fast DDS default: 20 s).
 
-    Steps 2-3 are bounded: if they have not finished ``TEARDOWN_BOUND_S`` after the
-    stop began, ``faulthandler`` writes every thread's stack to stderr (the node's log) and
+    Steps 2-3 are bounded: if they have not finished ``TEARDOWN_BOUND_S`` (or the node's
+    ``teardown_bound_s`` attribute, e.g. the recorder, which writes the bag's metadata
+    then) after the stop began, ``faulthandler`` writes every thread's stack to stderr (the node's log) and
     ends the process with status 1. SIGUSR1 dumps the stacks at any time (the launcher
     sends it to a node that does not stop, before it kills it). A second signal during
     the clean-up is ignored. Never returns.
@@ -134,7 +144,7 @@ def run_node(factory, args=None, threads=2):
             status = 1
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    faulthandler.dump_traceback_later(TEARDOWN_BOUND_S, exit=True)
+    faulthandler.dump_traceback_later(float(getattr(node, "teardown_bound_s", TEARDOWN_BOUND_S)), exit=True)
     try:
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)

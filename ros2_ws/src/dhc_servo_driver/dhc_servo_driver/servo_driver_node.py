@@ -14,7 +14,7 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
+from dhc_ros_util import RELIABLE, SENSOR_STREAM, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: 'port' is the fake world's servo pty link"),
@@ -56,7 +56,7 @@ class ServoDriverNode(LifecycleNode):
         self._timers = []
         self._retry = None
         self.sub = self.create_subscription(Float64, "pan/command", self._on_command, RELIABLE)
-        self.js_pub = self.create_lifecycle_publisher(JointState, "joint_states", RELIABLE)
+        self.js_pub = self.create_lifecycle_publisher(JointState, "joint_states", SENSOR_STREAM)
         self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", RELIABLE)
         if not lifecycle_autostart(self) and self.p["autostart"]:
             self.get_logger().warning(f"servo bus {self.p['port']} not ready; retrying")

@@ -28,7 +28,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, StereoObservation
-from dhc_ros_util import IMAGES, RELIABLE, declare_parameters, run_node
+from dhc_ros_util import IMAGES, RELIABLE, SENSOR_STREAM, declare_parameters, run_node
 from dhc_triangulation.estimator import (Rejected, StampedHistory, build_estimator, image_to_array,
                                          pan_from_joint_state, stamp_ns, yaw_of)
 
@@ -84,8 +84,8 @@ class TriangulationKf(Node):
         self.latencies = collections.deque(maxlen=1000)
         self.obs_pub = self.create_publisher(StereoObservation, "landmarks/observations", RELIABLE)
         self.est_pub = self.create_publisher(LandmarkEstimateArray, "landmarks/estimates", RELIABLE)
-        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE)
-        self.create_subscription(JointState, "joint_states", self._on_joints, RELIABLE)
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, SENSOR_STREAM)
+        self.create_subscription(JointState, "joint_states", self._on_joints, SENSOR_STREAM)
         self.create_subscription(Image, "stereo/left/image_raw", lambda m: self._on_image(0, m), IMAGES)
         self.create_subscription(Image, "stereo/right/image_raw", lambda m: self._on_image(1, m), IMAGES)
         self.create_timer(1.0, self._publish_estimates)
