@@ -6,7 +6,13 @@
 #   docker compose -f docker/compose.fake-team.yaml run --rm world replay /var/lib/dhc/run/<bag> --robot r1
 #
 # All containers use the host network and one ROS domain (ROS_DOMAIN_ID, default 42), so
-# DDS discovery works as between processes of one machine. The run directory (bundle,
+# DDS discovery works as between processes of one machine. Each container has its own
+# /dev/shm, so Fast DDS' shared-memory transport (which it picks for peers on the same
+# host) would carry no data between them: the Fast DDS profile docker/fastdds_udp_only.xml
+# turns it off and all traffic goes over UDP (chosen over `ipc: host`, which would share
+# the host's IPC namespace and /dev/shm with every container). Do not set
+# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST here: rmw_fastrtps then configures its own
+# transports, shared memory included, over the profile. The run directory (bundle,
 # params, fake device links, bags, world_truth.json) is a shared volume; the simulated
 # serial devices are ptys created by the world container, so every container binds the
 # host's /dev/pts to open them. Not built or run in CI (no Docker engine there).
@@ -24,6 +30,8 @@ x-dhc: &dhc
 
 x-env: &env
   ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-42}"
+  RMW_IMPLEMENTATION: rmw_fastrtps_cpp
+  FASTRTPS_DEFAULT_PROFILES_FILE: /opt/dhc/docker/fastdds_udp_only.xml
   DHC_TEAM_FILE: /opt/dhc/ros2_ws/src/dhc_bringup/config/lab_fake_team.yaml
   DHC_RUN_DIR: /var/lib/dhc/run
   DHC_USE_FAKE_HARDWARE: "true"

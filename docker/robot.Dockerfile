@@ -39,10 +39,17 @@ RUN bash -c '. /opt/ros/jazzy/setup.bash && scripts/setup.sh'
 
 COPY docker/entrypoint.sh /usr/local/bin/dhc-entrypoint
 RUN chmod +x /usr/local/bin/dhc-entrypoint
+# Fast DDS profile without shared memory (UDPv4 only); compose.fake-team.yaml selects it
+# with FASTRTPS_DEFAULT_PROFILES_FILE (containers on one host have separate /dev/shm).
+COPY docker/fastdds_udp_only.xml /opt/dhc/docker/fastdds_udp_only.xml
 
 # The robot's devices are passed in with --device (see docs/deployment.md); the run
-# directory (params, bags, world truth) is a volume.
+# directory (params, bags, world truth) is a volume. `ros2 launch` runs the launch files
+# under the system Python, which does not see the venv: they import only the standard
+# library, PyYAML and the workspace's launch helpers, and check / build the policy bundle
+# with the venv's dhc-plan (DHC_PLAN).
 ENV DHC_ROOT=/opt/dhc \
+    DHC_PLAN=/opt/dhc/.venv/bin/dhc-plan \
     DHC_RUN_DIR=/var/lib/dhc/run \
     DHC_USE_FAKE_HARDWARE=false \
     DHC_CREATE_PORT=/dev/dhc_create \

@@ -161,13 +161,41 @@ def test_qos_helpers():
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(payloads=st.lists(st.tuples(st.binary(min_size=0, max_size=300), st.integers(1, 2**62)),
+@given(payloads=st.lists(st.tuples(st.text(max_size=40), st.binary(max_size=12), st.integers(1, 2**62)),
                          min_size=1, max_size=30))
-def test_any_payload_is_stored_byte_for_byte(tmp_path_factory, lib, payloads):
+def test_valid_messages_are_stored_byte_for_byte_up_to_their_end(tmp_path_factory, lib, payloads):
+    """Bytes after a message's end are trimmed to its 4-byte CDR alignment; the rest is kept."""
     path = tmp_path_factory.mktemp("prop") / "bag"
+    sent = []
     with BagWriter(path, lib, flush_period_s=0) as w:
         w.add_topic("/raw", STRING)
-        for data, stamp in payloads:
-            assert w.write("/raw", data, stamp)
+        for text, tail, stamp in payloads:
+            data = bytes(_string(lib, text))
+            sent.append((data, len(data) + len(tail) > (len(data) + 3) & ~3))
+            assert w.write("/raw", data + tail, stamp)
+    stats = w.topics["/raw"]
+    assert stats.written == len(payloads) and stats.rejected == 0
+    assert stats.trimmed == sum(trim for _, trim in sent)
     got = [(m.data, m.log_time_ns) for m in BagReader(path).messages()]
-    assert got == [(bytes(d), s) for d, s in payloads]
+    assert [d for d, _ in got] == [d + tail[:((len(d) + 3) & ~3) - len(d)]
+                                   for (d, _), (_, tail, _) in zip(sent, payloads)]
+    assert [s for _, s in got] == [s for _, _, s in payloads]
+    with Reader(path) as r:
+        assert [lib.typestore.deserialize_cdr(raw, c.msgtype).data for c, _, raw in r.messages()] == \
+            [t for t, _, _ in payloads]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(payloads=st.lists(st.binary(max_size=64), min_size=1, max_size=20))
+def test_garbage_is_rejected_or_readable_and_recording_goes_on(tmp_path_factory, lib, payloads):
+    path = tmp_path_factory.mktemp("garbage") / "bag"
+    with BagWriter(path, lib, flush_period_s=0) as w:
+        w.add_topic("/raw", STRING)
+        for i, data in enumerate(payloads):
+            assert w.write("/raw", data, i + 1)
+        assert w.write("/raw", _string(lib, "after"), len(payloads) + 1)      # recording goes on
+    stats = w.topics["/raw"]
+    assert stats.written + stats.rejected == len(payloads) + 1
+    with Reader(path) as r:                 # rosbags reads whatever was stored, no size mismatch
+        values = [lib.typestore.deserialize_cdr(raw, c.msgtype).data for c, _, raw in r.messages()]
+    assert len(values) == stats.written and values[-1] == "after"

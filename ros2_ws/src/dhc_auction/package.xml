@@ -9,12 +9,14 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
+  <exec_depend>dhc_ros_util</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <dhc_pip_depend>planner_core</dhc_pip_depend>
   </export>
 </package>

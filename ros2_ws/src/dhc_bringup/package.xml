@@ -8,14 +8,31 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>dhc_auction</exec_depend>
+  <exec_depend>dhc_create3_bridge</exec_depend>
+  <exec_depend>dhc_create_driver</exec_depend>
+  <exec_depend>dhc_fake_world</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
+  <exec_depend>dhc_lifecycle_manager</exec_depend>
+  <exec_depend>dhc_navigation</exec_depend>
   <exec_depend>dhc_recorder</exec_depend>
-  <exec_depend>dhc_visualization</exec_depend>
   <exec_depend>dhc_ros_util</exec_depend>
+  <exec_depend>dhc_servo_driver</exec_depend>
+  <exec_depend>dhc_stereo_driver</exec_depend>
+  <exec_depend>dhc_triangulation</exec_depend>
+  <exec_depend>dhc_visualization</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <dhc_pip_depend>dhc_hardware</dhc_pip_depend>
+    <dhc_pip_depend>planner_core</dhc_pip_depend>
   </export>
 </package>

@@ -8,12 +8,11 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>irobot_create_msgs</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
   <exec_depend>dhc_ros_util</exec_depend>
@@ -22,5 +21,6 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <dhc_pip_depend>dhc_hardware</dhc_pip_depend>
   </export>
 </package>

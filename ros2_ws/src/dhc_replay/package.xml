@@ -7,13 +7,20 @@
   <maintainer email="dhc-maintainers@example.com">dhc maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>dhc_triangulation</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <dhc_pip_depend>dhc_hardware</dhc_pip_depend>
+    <dhc_pip_depend>planner_core</dhc_pip_depend>
   </export>
 </package>

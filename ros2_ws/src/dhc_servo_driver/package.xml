@@ -11,11 +11,12 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>dhc_ros_util</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <dhc_pip_depend>dhc_hardware</dhc_pip_depend>
   </export>
 </package>

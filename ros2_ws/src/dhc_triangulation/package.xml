@@ -8,14 +8,18 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
+  <exec_depend>dhc_ros_util</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <dhc_pip_depend>dhc_hardware</dhc_pip_depend>
+    <dhc_pip_depend>planner_core</dhc_pip_depend>
   </export>
 </package>

@@ -1,5 +1,17 @@
-"""Helpers shared by our launcher and the launch files of full ROS installs (no launch_ros here)."""
+"""Helpers shared by our launcher and the launch files of full ROS installs (no launch_ros here).
+
+The launch files run under the interpreter of ``ros2 launch``: on a full install the
+system Python, which sees the ROS packages, PyYAML and this workspace but not the
+project's venv (planner_core, dhc_hardware, numpy 2, ...; docker/robot.Dockerfile). So
+this module and everything the launch files import from it use only the standard
+library, PyYAML and ``ament_index_python``; the policy bundle is checked or built by the
+``dhc-plan`` executable (``$DHC_PLAN``, else ``dhc-plan`` on ``PATH``; the venv's) when
+planner_core is not importable here (:func:`ensure_bundle`).
+"""
+import os
 import pathlib
+import shutil
+import subprocess
 
 
 def flag(value, name):
@@ -44,11 +56,67 @@ def team_bundle_run_dir(args):
     import dataclasses
 
     from . import team as team_mod
-    from .mission_setup import ensure_bundle
     team = team_mod.load_team(args["team_file"])
     if args["use_fake_hardware"]:
         team = dataclasses.replace(team, use_fake_hardware=flag(args["use_fake_hardware"], "use_fake_hardware"))
     run_dir = pathlib.Path(args["run_dir"]).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    bundle = pathlib.Path(args["bundle"]).resolve() if args["bundle"] else ensure_bundle(team, run_dir)
-    return team, run_dir, bundle
+    if args["bundle"]:
+        team = dataclasses.replace(team, bundle=pathlib.Path(args["bundle"]).resolve())
+    return team, run_dir, ensure_bundle(team, run_dir)
+
+
+class BundleToolError(RuntimeError):
+    """The policy bundle cannot be checked or built from this interpreter (no planner_core, no dhc-plan)."""
+
+
+def _planner_core_importable():
+    try:
+        import planner_core.bundle  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def dhc_plan_executable():
+    """Path of ``dhc-plan``: ``$DHC_PLAN``, else found on ``PATH``; None if neither."""
+    exe = os.environ.get("DHC_PLAN") or shutil.which("dhc-plan")
+    return exe if exe and os.access(exe, os.X_OK) else None
+
+
+def ensure_bundle(team, run_dir):
+    """Path of the team's validated policy bundle, built from its scenario if it has none.
+
+    In-process (:func:`dhc_bringup.mission_setup.ensure_bundle`) where planner_core is
+    importable; otherwise with ``dhc-plan check`` / ``dhc-plan build`` in a subprocess.
+
+    Raises
+    ------
+    BundleToolError
+        Neither planner_core nor ``dhc-plan`` is available.
+    RuntimeError
+        ``dhc-plan`` refused the bundle or the scenario (its message included).
+    """
+    if _planner_core_importable():
+        from .mission_setup import ensure_bundle as in_process
+        return in_process(team, run_dir)
+    exe = dhc_plan_executable()
+    if exe is None:
+        raise BundleToolError("planner_core is not importable by this interpreter and no dhc-plan executable "
+                              "was found: set DHC_PLAN to the venv's dhc-plan (e.g. /opt/dhc/.venv/bin/dhc-plan) "
+                              "or put it on PATH")
+    if team.bundle is None:
+        out = pathlib.Path(run_dir) / "bundle"
+        build = subprocess.run([exe, "build", str(team.scenario), "-o", str(out), "--workers", "2",
+                                "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        if build.returncode != 0:
+            raise RuntimeError(f"dhc-plan build {team.scenario} failed (exit {build.returncode}): "
+                               f"{build.stderr.strip()[-2000:]}")
+        bundle = out
+    else:
+        bundle = pathlib.Path(team.bundle)
+    check = subprocess.run([exe, "check", str(bundle)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           text=True)
+    if check.returncode != 0:
+        raise RuntimeError(f"dhc-plan check {bundle} failed (exit {check.returncode}): {check.stderr.strip()}")
+    return bundle

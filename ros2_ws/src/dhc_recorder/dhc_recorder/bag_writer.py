@@ -1,8 +1,15 @@
 """Thread-safe rosbag2 bag writer for already serialized (CDR) messages, without rclpy.
 
-:class:`BagWriter` wraps ``rosbags.rosbag2.Writer`` (which writes the rosbag2 directory
-layout: ``metadata.yaml`` + one ``.mcap`` file with the ``ros2`` profile, embedded
-message definitions, ``offered_qos_profiles`` channel metadata and RIHS01 type hashes).
+:class:`BagWriter` wraps :class:`dhc_recorder.rosbag2_storage.Rosbag2Writer` (rosbags'
+writer of the rosbag2 directory layout: ``metadata.yaml`` + one ``.mcap`` file with the
+``ros2`` profile, embedded message definitions, ``offered_qos_profiles`` and
+``topic_type_hash`` channel metadata, RIHS01 type hashes, ``ros_distro`` of the real
+distribution). Every message is checked against its type before it is stored
+(:func:`dhc_recorder.cdr.checked_cdr`): bytes after the message's end are trimmed
+(``rclpy.serialize_message`` output can carry 4 such bytes of uninitialized memory,
+which rosbags refuses), a message shorter than its declared lengths is rejected,
+logged and counted, and recording goes on.
+
 Producers (subscription callbacks) call :meth:`BagWriter.write` from any thread; a
 single writer thread owns the rosbags writer. The queue is bounded: when it is full,
 new messages are dropped and counted, the producer never blocks. Every
@@ -13,7 +20,6 @@ last flush (``dhc-replay`` reads such bags and reports where they end).
 import dataclasses
 import logging
 import math
-import os
 import pathlib
 import queue
 import threading
@@ -21,8 +27,10 @@ import time
 
 from dhc_hardware.errors import HardwareConfigError
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import StoragePlugin, WriterError
 
+from .cdr import CdrLengthError, checked_cdr
+from .rosbag2_storage import Rosbag2Writer
 from .typedefs import MessageTypeError, TypeLibrary, normalize_type_name
 
 logger = logging.getLogger(__name__)
@@ -70,6 +78,12 @@ class TopicStats:
     type_hash: str
     written: int = 0
     dropped: int = 0
+    #: messages refused by the CDR check (not CDR, or shorter than their declared lengths)
+    rejected: int = 0
+    #: messages stored without the bytes they carried after their end
+    trimmed: int = 0
+    #: the messages are checked against the installed definition (its hash is the topic's)
+    checked: bool = True
 
 
 class BagWriter:
@@ -113,7 +127,7 @@ class BagWriter:
         self._connections = {}
         self._queue = queue.Queue(maxsize=max_queue)
         self._lock = threading.Lock()
-        self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=_STORAGES[storage])
+        self._writer = Rosbag2Writer(self.path, version=Rosbag2Writer.VERSION_LATEST, storage_plugin=_STORAGES[storage])
         self._thread = None
         self._closed = False
         self._error = None
@@ -213,10 +227,10 @@ class BagWriter:
             msgdef, computed = self.types.definition(msgtype)
             digest = computed
             if type_hash and type_hash != computed and type_hash.startswith("RIHS01_"):
-                logger.warning("topic %s: publisher type hash %s differs from the installed definition's %s",
-                               topic, type_hash, computed)
+                logger.warning("topic %s: publisher type hash %s differs from the installed definition's %s; "
+                               "its messages are stored unchecked", topic, type_hash, computed)
                 digest = type_hash
-            stats = TopicStats(msgtype, digest)
+            stats = TopicStats(msgtype, digest, checked=digest == computed)
             self.topics[topic] = stats
         # Connections are created by the writer thread, in order with the messages.
         self._queue.put(("topic", topic, msgtype, msgdef, digest, tuple(offered_qos)))
@@ -238,6 +252,8 @@ class BagWriter:
         -------
         bool
             False if the message was dropped (queue full, unknown topic, bag closed).
+            The CDR check runs in the writer thread: a message it rejects is logged
+            and counted in ``TopicStats.rejected`` (see :func:`dhc_recorder.cdr.checked_cdr`).
         """
         stats = self.topics.get(topic)
         if stats is None:
@@ -290,7 +306,6 @@ class BagWriter:
             self._drain_after_stop()
             try:
                 self._writer.close()
-                _set_ros_distro(self.path / "metadata.yaml")
             except Exception:
                 logger.exception("closing the bag failed")
 
@@ -317,8 +332,19 @@ class BagWriter:
                 topic, msgtype, msgdef=msgdef, rihs01=digest, offered_qos_profiles=list(qos))
             return
         _, topic, data, stamp = item
+        stats = self.topics[topic]
+        if stats.checked:
+            try:
+                data, extra = checked_cdr(self.types.typestore, stats.msgtype, data)
+            except CdrLengthError as exc:
+                stats.rejected += 1
+                if stats.rejected == 1 or stats.rejected % 1000 == 0:
+                    logger.warning("topic %s: message rejected (%d so far): %s", topic, stats.rejected, exc)
+                return
+            if extra:
+                stats.trimmed += 1
         self._writer.write(self._connections[topic], stamp, data)
-        self.topics[topic].written += 1
+        stats.written += 1
 
     def _flush(self):
         """Close the pending MCAP chunk (if it holds messages) and flush the file."""
@@ -330,18 +356,3 @@ class BagWriter:
         if bio is not None:
             bio.flush()
 
-
-def _set_ros_distro(metadata_path):
-    """Write the ROS distribution (``$ROS_DISTRO``, else ``jazzy``) into ``ros_distro``.
-
-    rosbags' writer puts its own name there; ``ros2 bag info`` shows the field. The
-    file is replaced atomically (temp file + rename).
-    """
-    path = pathlib.Path(metadata_path)
-    text = path.read_text()
-    distro = os.environ.get("ROS_DISTRO") or "jazzy"
-    new = text.replace("ros_distro: rosbags", f"ros_distro: {distro}", 1)
-    if new != text:
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(new)
-        os.replace(tmp, path)
