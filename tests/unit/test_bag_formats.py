@@ -19,6 +19,7 @@ import ast
 import importlib
 import json
 import logging
+import os
 import pathlib
 import sqlite3
 
@@ -28,6 +29,8 @@ import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SRC = ROOT / "ros2_ws" / "src"
+#: The distribution the bags must name ($ROS_DISTRO of a full install, else jazzy).
+DISTRO = os.environ.get("ROS_DISTRO") or "jazzy"
 #: Topics every rclpy node has, so ``record -a`` records their types too.
 ALWAYS = {"rcl_interfaces/msg/Log", "lifecycle_msgs/msg/TransitionEvent"}
 
@@ -158,7 +161,7 @@ def test_rosbags_reads_every_type_with_the_values_written(bag):
     ts = get_typestore(Stores.EMPTY)
     got = {}
     with Reader(path) as r:
-        assert r.ros_distro == "jazzy"
+        assert r.ros_distro == DISTRO
         for conn in r.connections:
             ts.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
             assert conn.digest == _real_hash(conn.msgtype)
@@ -187,13 +190,13 @@ def test_mcap_library_reads_every_message_and_the_rosbag2_metadata(bag):
             assert channel.metadata["topic_type_hash"] == _real_hash(msgtype), msgtype
         (record,) = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
     serialized = yaml.safe_load(record.metadata["serialized_metadata"])
-    assert serialized["ros_distro"] == "jazzy"
+    assert serialized["ros_distro"] == DISTRO
     assert serialized["message_count"] == 2 * len(sent)
     hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
               for t in serialized["topics_with_message_count"]}
     assert hashes == {t: _real_hash(m) for t, (m, _) in sent.items()}
     meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["ros_distro"] == "jazzy"
+    assert meta["ros_distro"] == DISTRO
     assert "rosbags" not in (path / "metadata.yaml").read_text().split("ros_distro:")[1].splitlines()[0]
 
 
@@ -263,10 +266,10 @@ def test_sqlite3_bags_name_the_distribution(tmp_path):
         w.add_topic("/s", "std_msgs/msg/String")
         w.write("/s", serialize_message(String(data="x")), 1)
     db = sqlite3.connect(tmp_path / "bag" / "bag.db3")
-    assert db.execute("SELECT ros_distro FROM schema").fetchall() == [("jazzy",)]
+    assert db.execute("SELECT ros_distro FROM schema").fetchall() == [(DISTRO,)]
     (text,) = db.execute("SELECT metadata FROM metadata").fetchone()
-    assert yaml.safe_load(text)["ros_distro"] == "jazzy"
+    assert yaml.safe_load(text)["ros_distro"] == DISTRO
     db.close()
     with Reader(tmp_path / "bag") as r:
-        assert r.ros_distro == "jazzy"
+        assert r.ros_distro == DISTRO
         assert [c.digest for c in r.connections] == [_real_hash("std_msgs/msg/String")]

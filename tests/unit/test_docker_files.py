@@ -188,3 +188,92 @@ def test_compose_fake_team_matches_the_team_file():
     health = " ".join(services["world"]["healthcheck"]["test"])
     for r in team.robot_names:
         assert f"dev/{r}_" in health                                 # waits for every robot's devices
+
+
+def _env_instructions():
+    env = {}
+    for ins, arg in _instructions():
+        if ins == "ENV":
+            for token in shlex.split(arg):
+                key, _, value = token.partition("=")
+                env[key] = value
+    return env
+
+
+def _shared_memory_disabled(profile):
+    """The default participant profile of a Fast DDS XML file uses only UDP transports."""
+    import xml.etree.ElementTree as ET
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(profile).getroot()
+    kinds = {d.findtext("f:transport_id", namespaces=ns): d.findtext("f:type", namespaces=ns)
+             for d in root.iterfind(".//f:transport_descriptor", ns)}
+    (participant,) = [p for p in root.iterfind("f:participant", ns) if p.get("is_default_profile") == "true"]
+    rtps = participant.find("f:rtps", ns)
+    used = [t.text for t in rtps.iterfind("f:userTransports/f:transport_id", ns)]
+    return rtps.findtext("f:useBuiltinTransports", namespaces=ns) == "false" and bool(used) \
+        and all(kinds.get(t) in ("UDPv4", "UDPv6") for t in used)
+
+
+def test_compose_lets_dds_data_flow_between_containers():
+    """Separate /dev/shm per container: shared memory off (Fast DDS profile) or `ipc: host`."""
+    services = yaml.safe_load(COMPOSE.read_text())["services"]
+    for name, svc in services.items():
+        env = svc["environment"]
+        # rmw_fastrtps ignores the profile's transports with a LOCALHOST range (and re-enables SHM)
+        assert env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET") != "LOCALHOST", name
+        assert str(env.get("ROS_LOCALHOST_ONLY", "0")) != "1", name
+        if svc.get("ipc") == "host":
+            continue
+        assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp", name
+        profile = _image_to_repo(env["FASTRTPS_DEFAULT_PROFILES_FILE"])
+        assert profile is not None and profile.is_file(), name
+        assert _shared_memory_disabled(profile), profile
+    assert _shared_memory_disabled(DOCKER / "fastdds_udp_only.xml")
+
+
+def test_shared_memory_check_is_not_vacuous(tmp_path):
+    shm = (DOCKER / "fastdds_udp_only.xml").read_text().replace("<type>UDPv4</type>", "<type>SHM</type>")
+    (tmp_path / "shm.xml").write_text(shm)
+    assert not _shared_memory_disabled(tmp_path / "shm.xml")
+    builtin = (DOCKER / "fastdds_udp_only.xml").read_text().replace(">false<", ">true<")
+    (tmp_path / "builtin.xml").write_text(builtin)
+    assert not _shared_memory_disabled(tmp_path / "builtin.xml")
+
+
+#: What the interpreter of `ros2 launch` (system Python of a full install) has besides the stdlib.
+SYSTEM_PYTHON = {"yaml", "launch", "launch_ros", "ament_index_python"}
+#: Workspace modules the launch files import (installed into the workspace, seen by any Python).
+LAUNCH_PATH = [LAUNCH / "robot.launch.py", LAUNCH / "team.launch.py",
+               ROOT / "ros2_ws/src/dhc_bringup/dhc_bringup/launch_support.py",
+               ROOT / "ros2_ws/src/dhc_bringup/dhc_bringup/team.py",
+               ROOT / "ros2_ws/src/dhc_bringup/dhc_bringup/mission_setup.py",
+               ROOT / "ros2_ws/src/dhc_recorder/dhc_recorder/launch_spec.py",
+               ROOT / "ros2_ws/src/dhc_visualization/dhc_visualization/launch_spec.py"]
+
+
+def test_launch_path_imports_only_what_the_system_python_has():
+    """Module-level imports of the launch files and their helpers: stdlib, PyYAML, launch, the
+    workspace; planner_core only lazily (used where importable, else dhc-plan)."""
+    import sys
+    for path in LAUNCH_PATH:
+        tree = ast.parse(path.read_text())
+        for node in tree.body:
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            for name in names:
+                top = name.split(".")[0]
+                assert top in sys.stdlib_module_names or top in SYSTEM_PYTHON or top.startswith("dhc_"), \
+                    f"{path.name} imports {name} at module level"
+                assert top not in ("dhc_hardware",), path
+
+
+def test_image_gives_the_launch_path_the_venv_dhc_plan():
+    env = _env_instructions()
+    assert env["DHC_PLAN"] == "/opt/dhc/.venv/bin/dhc-plan"
+    runs = " ".join(a for i, a in _instructions() if i == "RUN")
+    assert "python3 -m venv --system-site-packages .venv" in runs            # in WORKDIR /opt/dhc
+    assert ("WORKDIR", "/opt/dhc") in _instructions()
+    pyproject = (ROOT / "planner_core" / "pyproject.toml").read_text()
+    assert re.search(r'^dhc-plan = "planner_core\.cli:main"$', pyproject, re.M)
+    assert any(dest == "/opt/dhc/docker/fastdds_udp_only.xml" for srcs, dest in _copies()
+               if srcs == ["docker/fastdds_udp_only.xml"])

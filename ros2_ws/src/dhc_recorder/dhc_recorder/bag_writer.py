@@ -127,7 +127,8 @@ class BagWriter:
         self._connections = {}
         self._queue = queue.Queue(maxsize=max_queue)
         self._lock = threading.Lock()
-        self._writer = Rosbag2Writer(self.path, version=Rosbag2Writer.VERSION_LATEST, storage_plugin=_STORAGES[storage])
+        self._writer = Rosbag2Writer(self.path, version=Rosbag2Writer.VERSION_LATEST,
+                                     storage_plugin=_STORAGES[storage])
         self._thread = None
         self._closed = False
         self._error = None
