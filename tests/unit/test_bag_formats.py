@@ -16,6 +16,7 @@ schema the real distribution.
 """
 import array
 import ast
+import dataclasses
 import importlib
 import json
 import logging
@@ -101,7 +102,8 @@ def _plain(x):
     if hasattr(x, "get_fields_and_field_types"):
         return {f: _plain(getattr(x, f)) for f in x.get_fields_and_field_types()}
     if hasattr(x, "__dataclass_fields__"):
-        return {f: _plain(getattr(x, f)) for f in x.__dataclass_fields__ if f != "__msgtype__"}
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)
+                if f.name != "__msgtype__" and not f.name.isupper()}      # constants are UPPER_CASE
     if isinstance(x, bytes):
         return x[0] if len(x) == 1 else list(x)
     if isinstance(x, str):

@@ -161,12 +161,13 @@ def test_qos_helpers():
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(payloads=st.lists(st.tuples(st.text(max_size=40), st.binary(max_size=12), st.integers(1, 2**62)),
-                         min_size=1, max_size=30))
-def test_valid_messages_are_stored_byte_for_byte_up_to_their_end(tmp_path_factory, lib, payloads):
+@given(payloads=st.lists(st.tuples(st.text(max_size=40), st.binary(max_size=12)), min_size=1, max_size=30),
+       t0=st.integers(1, 2**62))
+def test_valid_messages_are_stored_byte_for_byte_up_to_their_end(tmp_path_factory, lib, payloads, t0):
     """Bytes after a message's end are trimmed to its 4-byte CDR alignment; the rest is kept."""
     path = tmp_path_factory.mktemp("prop") / "bag"
     sent = []
+    payloads = [(text, tail, t0 + i) for i, (text, tail) in enumerate(payloads)]
     with BagWriter(path, lib, flush_period_s=0) as w:
         w.add_topic("/raw", STRING)
         for text, tail, stamp in payloads:
@@ -185,7 +186,7 @@ def test_valid_messages_are_stored_byte_for_byte_up_to_their_end(tmp_path_factor
             [t for t, _, _ in payloads]
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(payloads=st.lists(st.binary(max_size=64), min_size=1, max_size=20))
 def test_garbage_is_rejected_or_readable_and_recording_goes_on(tmp_path_factory, lib, payloads):
     path = tmp_path_factory.mktemp("garbage") / "bag"

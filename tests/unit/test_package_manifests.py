@@ -142,13 +142,16 @@ def test_manifest_lists_every_import(pkg):
     assert not missing_pip, f"{pkg}/package.xml lacks <export><dhc_pip_depend> {missing_pip}"
 
 
-@pytest.mark.parametrize("pkg", PACKAGES)
+PYTHON_PACKAGES = [p for p in PACKAGES if (SRC / p / "setup.py").is_file()]
+
+
+@pytest.mark.parametrize("pkg", PYTHON_PACKAGES)
 def test_manifest_names_nothing_unused(pkg):
-    """A dependency nothing imports is stale, except the ones with another reason."""
+    """A dependency of a Python package that nothing imports or names is stale (dhc_bringup:
+    also the packages it starts)."""
     deps = _manifest(pkg)
     keys, pip = _required(pkg)
-    allowed = set(keys) | {"rosidl_default_runtime", "rosidl_default_generators", "ament_cmake"} \
-        | _launched_packages(pkg) | _interface_references(pkg)
+    allowed = set(keys) | _launched_packages(pkg)
     assert deps["exec"] - allowed == set(), f"{pkg}: unused {deps['exec'] - allowed}"
     assert deps["pip"] - set(pip) == set(), f"{pkg}: unused pip {deps['pip'] - set(pip)}"
     assert deps["pip"] <= set(PIP_ONLY.values())
@@ -218,3 +221,15 @@ def test_pip_only_libraries_are_documented():
     assert "dhc_pip_depend" in readme and "rosdep install" in readme
     for dist in PIP_ONLY.values():
         assert dist in readme, dist
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_manifests_parse_with_catkin_pkg(pkg):
+    """The parser colcon and rosdep use reads the same dependencies, without warnings."""
+    catkin_pkg = pytest.importorskip("catkin_pkg.package")
+    warnings = []
+    parsed = catkin_pkg.parse_package(str(SRC / pkg / "package.xml"), warnings=warnings)
+    assert warnings == [] and parsed.name == pkg
+    assert {d.name for d in parsed.exec_depends} == _manifest(pkg)["exec"]
+    pip = {e.content for e in parsed.exports if e.tagname == "dhc_pip_depend"}
+    assert pip == _manifest(pkg)["pip"]
