@@ -7,7 +7,7 @@ therefore run here by the base interpreter with ``-I -S`` (no site-packages, no 
 PYTHON* variables) and a ``sys.path`` of only
 
 * stand-ins of ``launch`` / ``launch_ros`` (written below; they record the actions),
-* PyYAML (what python3-yaml gives a full install),
+* PyYAML and ament_index_python (python3-yaml and the ROS package of a full install),
 * the installed workspace packages (ros2_ws/install/*/lib/python3.*/site-packages),
 
 and must produce the node descriptions ``dhc_bringup.team.node_specs`` gives, loading
@@ -102,13 +102,15 @@ def paths(tmp_path_factory):
     for rel, text in STANDINS.items():
         (base / "standins" / rel).parent.mkdir(parents=True, exist_ok=True)
         (base / "standins" / rel).write_text(textwrap.dedent(text))
+    import ament_index_python
     import yaml as yaml_mod
     sysdir = base / "system"
     sysdir.mkdir()
-    site = pathlib.Path(yaml_mod.__file__).resolve().parents[1]
-    for entry in site.iterdir():
-        if entry.name == "yaml" or entry.name.startswith("_yaml"):
-            (sysdir / entry.name).symlink_to(entry)
+    for mod, names in ((yaml_mod, ("yaml", "_yaml")), (ament_index_python, ("ament_index_python",))):
+        site = pathlib.Path(mod.__file__).resolve().parents[1]
+        for entry in site.iterdir():
+            if entry.name in names or any(entry.name.startswith(n + ".") for n in names):
+                (sysdir / entry.name).symlink_to(entry)
     workspace = sorted(str(p) for p in INSTALL.glob("*/lib/python3.*/site-packages"))
     assert workspace
     return [str(base / "standins"), str(sysdir)] + workspace
@@ -116,7 +118,7 @@ def paths(tmp_path_factory):
 
 def _run_launch(paths, which, args, env=None):
     environment = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp"),
-                   "DHC_PLAN": str(DHC_PLAN)}
+                   "DHC_PLAN": str(DHC_PLAN), "AMENT_PREFIX_PATH": os.environ["AMENT_PREFIX_PATH"]}
     environment.update(env or {})
     return subprocess.run([_base_python(), "-I", "-S", "-c", CHILD, str(LAUNCH_DIR / which),
                            json.dumps({k: str(v) for k, v in args.items()}), json.dumps(paths)],
