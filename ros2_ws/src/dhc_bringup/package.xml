@@ -13,6 +13,15 @@
   <exec_depend>dhc_recorder</exec_depend>
   <exec_depend>dhc_visualization</exec_depend>
   <exec_depend>dhc_ros_util</exec_depend>
+  <!-- robot_container (composition: robot) imports the robot nodes -->
+  <exec_depend>dhc_create_driver</exec_depend>
+  <exec_depend>dhc_create3_bridge</exec_depend>
+  <exec_depend>dhc_servo_driver</exec_depend>
+  <exec_depend>dhc_stereo_driver</exec_depend>
+  <exec_depend>dhc_triangulation</exec_depend>
+  <exec_depend>dhc_navigation</exec_depend>
+  <exec_depend>dhc_auction</exec_depend>
+  <exec_depend>dhc_lifecycle_manager</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <export>

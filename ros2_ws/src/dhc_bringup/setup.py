@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "dhc_launch = dhc_bringup.launcher:main",
             "dhc-mission = dhc_bringup.mission:console_main",
+            "robot_container = dhc_bringup.robot_container:main",
         ],
     },
 )

@@ -18,16 +18,25 @@ def params_file_path(run_dir, spec):
     return pathlib.Path(run_dir) / "params" / f"{stem}.yaml"
 
 
-def launch_nodes(specs, run_dir, node_class):
+def launch_nodes(specs, run_dir, node_class, composition="node"):
     """``node_class`` (launch_ros.actions.Node) actions of NodeSpecs, each with the params file
-    our launcher would write for it."""
-    from .team import write_params_file
+    our launcher would write for it. With ``composition="robot"`` each robot's nodes become
+    one ``robot_container`` action (no ``name``: a ``__node`` remap would rename every node
+    in it), given every member's params file, as :class:`dhc_bringup.launcher.Supervisor`
+    starts it."""
+    from .team import process_groups, write_params_file
     nodes = []
-    for spec in specs:
-        pfile = write_params_file(spec, params_file_path(run_dir, spec), run_dir=run_dir)
-        nodes.append(node_class(package=spec.package, executable=spec.executable, name=spec.name,
-                                namespace=spec.namespace, parameters=[str(pfile)], output="screen",
-                                emulate_tty=True, cwd=str(pathlib.Path(run_dir).resolve())))
+    cwd = str(pathlib.Path(run_dir).resolve())
+    for proc, members in process_groups(specs, composition):
+        files = [str(write_params_file(m, params_file_path(run_dir, m), run_dir=run_dir)) for m in members]
+        if members == [proc]:
+            nodes.append(node_class(package=proc.package, executable=proc.executable, name=proc.name,
+                                    namespace=proc.namespace, parameters=files, output="screen",
+                                    emulate_tty=True, cwd=cwd))
+        else:
+            args = [a for m in members for a in ("--node", m.executable)]
+            nodes.append(node_class(package=proc.package, executable=proc.executable, namespace=proc.namespace,
+                                    arguments=args, parameters=files, output="screen", emulate_tty=True, cwd=cwd))
     return nodes
 
 
@@ -52,3 +61,20 @@ def team_bundle_run_dir(args):
     run_dir.mkdir(parents=True, exist_ok=True)
     bundle = pathlib.Path(args["bundle"]).resolve() if args["bundle"] else ensure_bundle(team, run_dir)
     return team, run_dir, bundle
+
+
+def composition(args):
+    """The ``composition`` launch argument (``node`` or ``robot``), or the team file's when empty.
+
+    Raises
+    ------
+    ValueError
+        For any other value.
+    """
+    from . import team as team_mod
+    value = str(args.get("composition", "")).strip()
+    if not value:
+        return team_mod.load_team(args["team_file"]).composition
+    if value not in team_mod.COMPOSITIONS:
+        raise ValueError(f"composition: expected one of {', '.join(team_mod.COMPOSITIONS)}, got {value!r}")
+    return value

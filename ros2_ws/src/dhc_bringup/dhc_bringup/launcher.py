@@ -9,6 +9,16 @@ Each node runs as ``<prefix>/lib/<package>/<executable> --ros-args -r __ns:=/<ro
 goes to ``<run_dir>/logs/<robot>__<name>.log``. A node that exits while the team is
 running is reported (log line and :attr:`Supervisor.deaths`); on Ctrl-C (SIGINT) or
 SIGTERM every node gets SIGINT, then SIGTERM, then SIGKILL after the grace periods.
+
+With ``composition="robot"`` (team file ``composition: robot``) the nodes of each robot
+run in one ``robot_container`` process (:mod:`dhc_bringup.robot_container`)::
+
+    robot_container --node create_driver ... --ros-args -r __ns:=/<robot> \
+        --params-file <run_dir>/params/<robot>__create_driver.yaml ...
+
+with the same parameter files; its output goes to ``<run_dir>/logs/<robot>__robot_container.log``
+(every line tagged with its node's logger name), and it is supervised, reported and killed
+as ``/<robot>/robot_container``: a crash of any node in it takes the robot's every node down.
 """
 import argparse
 import dataclasses
@@ -47,11 +57,12 @@ def executable_path(package, executable):
 class ManagedNode:
     """A started node process."""
 
-    spec: team_mod.NodeSpec
+    spec: team_mod.NodeSpec        # the process (a container's own spec when composed)
     process: subprocess.Popen
     log_path: pathlib.Path
     started_at: float
     exit_code: int | None = None
+    members: tuple = ()            # NodeSpecs run in this process (composed robot); () = spec alone
 
     @property
     def label(self):
@@ -68,10 +79,14 @@ class Supervisor:
         Parameter files go to ``run_dir/params``, logs to ``run_dir/logs``.
     env : dict, optional
         Environment of the nodes (default: this process's environment).
+    composition : str, optional
+        ``node`` (default): a process per node; ``robot``: a process per robot
+        (:func:`dhc_bringup.team.process_groups`).
     """
 
-    def __init__(self, specs, run_dir, env=None):
+    def __init__(self, specs, run_dir, env=None, composition=team_mod.DEFAULT_COMPOSITION):
         self.specs = list(specs)
+        self.groups = team_mod.process_groups(self.specs, composition)
         self.run_dir = pathlib.Path(run_dir)
         self.env = dict(os.environ if env is None else env)
         self.nodes = []
@@ -80,18 +95,38 @@ class Supervisor:
 
     def start(self):
         """Start every node (in order); raises LaunchError before starting any if one is missing."""
-        paths = [executable_path(s.package, s.executable) for s in self.specs]
+        paths = [executable_path(s.package, s.executable) for s, _ in self.groups]
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
-        for spec, exe in zip(self.specs, paths):
-            self.nodes.append(self._spawn(spec, exe))
+        for (spec, members), exe in zip(self.groups, paths):
+            if members == [spec]:
+                self.nodes.append(self._spawn(spec, exe))
+            else:
+                self.nodes.append(self._spawn_container(spec, members, exe))
         return self
 
     def _spawn(self, spec, exe):
         # paths inside the run are written relative to it, and the node runs in it
         pfile = team_mod.write_params_file(spec, params_file_path(self.run_dir, spec), run_dir=self.run_dir)
-        log_path = self.run_dir / "logs" / f"{pfile.stem}.log"
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.name}",
                "--params-file", str(pfile.resolve())]
+        return self._popen(spec, cmd, self.run_dir / "logs" / f"{pfile.stem}.log")
+
+    def _spawn_container(self, spec, members, exe):
+        """One process for ``members`` (one robot's nodes): the global ``__ns`` remap and
+        every member's params file; no ``__node`` remap (it would rename every node)."""
+        cmd = [str(exe)]
+        for m in members:
+            cmd += ["--node", m.executable]
+        cmd += ["--ros-args", "-r", f"__ns:={spec.namespace}"]
+        for m in members:
+            pfile = team_mod.write_params_file(m, params_file_path(self.run_dir, m), run_dir=self.run_dir)
+            cmd += ["--params-file", str(pfile.resolve())]
+        log_path = self.run_dir / "logs" / f"{params_file_path(self.run_dir, spec).stem}.log"
+        node = self._popen(spec, cmd, log_path)
+        node.members = tuple(members)
+        return node
+
+    def _popen(self, spec, cmd, log_path):
         log = open(log_path, "ab")
         try:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -212,7 +247,8 @@ def main(argv=None):
     try:
         team = team_mod.load_team(args.team)
         bundle = pathlib.Path(args.bundle).resolve() if args.bundle else ensure_bundle(team, run_dir)
-        sup = Supervisor(team_mod.node_specs(team, bundle, run_dir), run_dir).start()
+        sup = Supervisor(team_mod.node_specs(team, bundle, run_dir), run_dir,
+                         composition=team.composition).start()
     except (team_mod.TeamFileError, LaunchError) as exc:
         logger.error("%s", exc)
         return 2

@@ -120,7 +120,7 @@ class MissionRun:
             return EXIT_INVALID, self.write_summary(reason=f"invalid input: {exc}")
         self._enter("start")
         try:
-            self.sup = Supervisor(specs, self.run_dir, env=self.env).start()
+            self.sup = Supervisor(specs, self.run_dir, env=self.env, composition=self.team.composition).start()
         except LaunchError as exc:
             logger.error("%s", exc)
             return EXIT_INVALID, self.write_summary(reason=f"invalid input: {exc}")

@@ -20,6 +20,12 @@ Example::
         parameters:                       # per-node overrides
           triangulation_kf: {pixel_covariance: P_r1}
 
+``composition`` chooses how a robot's nodes are run: ``node`` (default) starts each node
+as its own process; ``robot`` runs all the nodes of one robot (its lifecycle manager
+included) in one process and one executor, like a ROS 2 component container
+(:mod:`dhc_bringup.robot_container`), with the same node names, namespaces, parameters and
+topics. The fake world, the recorder and the visualization nodes stay processes of their own.
+
 The robot base selects the driver node: ``create2`` and ``create1`` run ``create_driver``
 (serial Open Interface; its ``model`` parameter is set from the base), ``create3`` (also a
 TurtleBot 4) runs ``create3_bridge`` in its place, which talks to the robot's own ROS 2
@@ -58,7 +64,11 @@ LIFECYCLE_MANAGER = ("dhc_lifecycle_manager", "lifecycle_manager")
 MANAGED_NODES = ("create_driver", "servo_driver")
 
 _TOP_KEYS = {"name", "scenario", "bundle", "use_fake_hardware", "parameters", "robots",
-             "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager", "foxglove"}
+             "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager", "foxglove",
+             "composition"}
+#: Team file ``composition``: one process per node, or one process per robot.
+COMPOSITIONS = ("node", "robot")
+DEFAULT_COMPOSITION = "node"
 _ROBOT_KEYS = {"name", "start_pose", "parameters", "base"}
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
@@ -108,6 +118,7 @@ class TeamSpec:
     record: bool = False
     lifecycle_manager: bool = False
     foxglove: dict | None = None   # {"host", "port"} of foxglove_bridge, None = off
+    composition: str = DEFAULT_COMPOSITION   # one of COMPOSITIONS
 
     @property
     def robot_names(self):
@@ -199,6 +210,9 @@ def load_team(path):
     managed = doc.get("lifecycle_manager", False)
     if not isinstance(managed, bool):
         raise TeamFileError("lifecycle_manager", "must be true or false")
+    composition = doc.get("composition", DEFAULT_COMPOSITION)
+    if composition not in COMPOSITIONS:
+        raise TeamFileError("composition", f"must be one of {', '.join(COMPOSITIONS)}, got {composition!r}")
     fw = doc.get("fake_world", {}) or {}
     if not isinstance(fw, dict):
         raise TeamFileError("fake_world", "must be a mapping of fake_world parameters")
@@ -253,7 +267,7 @@ def load_team(path):
                     bundle=bundle, use_fake_hardware=fake, parameter_files=pfiles,
                     robots=tuple(robots), comm_range_m=None if comm is None else float(comm),
                     fake_world=copy.deepcopy(fw), ros_domain_id=dom, record=record,
-                    lifecycle_manager=managed, foxglove=foxglove)
+                    lifecycle_manager=managed, foxglove=foxglove, composition=composition)
 
 
 def _foxglove_key(value):
@@ -355,6 +369,53 @@ def node_specs(team, bundle_path, run_dir, extra=None):
         specs.append(NodeSpec("dhc_visualization", "foxglove_bridge", "foxglove_bridge", "/",
                               bridge_parameters(names, team.use_fake_hardware, **team.foxglove)))
     return specs
+
+
+#: (package, executable) of the process that runs a composed robot's nodes.
+CONTAINER_NODE = ("dhc_bringup", "robot_container")
+
+
+def process_groups(specs, composition=DEFAULT_COMPOSITION):
+    """How the nodes of ``specs`` are grouped into processes.
+
+    Parameters
+    ----------
+    specs : list of NodeSpec
+        As returned by :func:`node_specs`.
+    composition : str
+        ``node``: every node is its own process; ``robot``: the nodes of one robot
+        namespace that a container can hold
+        (:data:`dhc_bringup.robot_container.COMPONENTS`, under their own names) share one
+        process, placed where the robot's first node was; team nodes (namespace ``/``)
+        and any other node stay processes of their own.
+
+    Returns
+    -------
+    list of (NodeSpec, list of NodeSpec)
+        ``(process, nodes run in it)``; a container's process spec is
+        ``robot_container`` in the robot's namespace, with no parameters of its own.
+
+    Raises
+    ------
+    TeamFileError
+        ``composition`` is not one of :data:`COMPOSITIONS`.
+    """
+    if composition not in COMPOSITIONS:
+        raise TeamFileError("composition", f"must be one of {', '.join(COMPOSITIONS)}, got {composition!r}")
+    if composition == "node":
+        return [(s, [s]) for s in specs]
+    from .robot_container import COMPONENTS
+    groups, containers = [], {}
+    for s in specs:
+        if s.namespace == "/" or s.executable not in COMPONENTS or s.name != s.executable:
+            groups.append((s, [s]))
+            continue
+        if s.namespace not in containers:
+            containers[s.namespace] = (NodeSpec(CONTAINER_NODE[0], CONTAINER_NODE[1], CONTAINER_NODE[1],
+                                                s.namespace, {}), [])
+            groups.append(containers[s.namespace])
+        containers[s.namespace][1].append(s)
+    return groups
 
 
 def _mission_parameters(team, robot, exe, bundle_path, run_dir, names):

@@ -29,6 +29,7 @@ ARGUMENTS = {
     "use_fake_hardware": ("", "true/false overrides the team file's use_fake_hardware; empty = team file"),
     "run_dir": ("/tmp/dhc-run", "run directory: params/, fake devices dev/, bags"),
     "bundle": ("", "policy bundle directory; empty = the team's bundle, else built from its scenario"),
+    "composition": ("", "node (a process per node) or robot (one process per robot); empty = team file"),
     "record": ("false", "true: also run bag_recorder into RUN_DIR/bag_<robot>_<time>"),
     "with_world": ("false", "fake hardware only: also run the fake world (single-machine runs)"),
     "create_port": ("", "Create serial device (real hardware), e.g. /dev/serial/by-id/..."),
@@ -93,16 +94,17 @@ def robot_specs(args):
     return keep, run_dir
 
 
-def launch_nodes(specs, run_dir):
-    """launch_ros Nodes of NodeSpecs, each with the params file the launcher would write."""
-    return launch_support.launch_nodes(specs, run_dir, Node)
+def launch_nodes(specs, run_dir, composition="node"):
+    """launch_ros Nodes of NodeSpecs, each with the params file the launcher would write
+    (``composition="robot"``: one robot_container per robot, as dhc_launch starts it)."""
+    return launch_support.launch_nodes(specs, run_dir, Node, composition)
 
 
 def _setup(context, *args, **kwargs):
     values = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     specs, run_dir = robot_specs(values)
     return [LogInfo(msg=f"dhc robot {values['robot']}: {len(specs)} nodes, run directory {run_dir}")] \
-        + launch_nodes(specs, run_dir)
+        + launch_nodes(specs, run_dir, launch_support.composition(values))
 
 
 def generate_launch_description():

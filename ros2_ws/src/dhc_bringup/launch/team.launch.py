@@ -26,6 +26,7 @@ ARGUMENTS = {
     "run_dir": ("/tmp/dhc-run", "run directory: params/, fake devices dev/, bags, world_truth.json"),
     "bundle": ("", "policy bundle directory; empty = the team's bundle, else built from its scenario"),
     "robots": ("all", "robots to start: all, none (only the world and the tools) or a comma-separated list"),
+    "composition": ("", "node (a process per node) or robot (one process per robot); empty = team file"),
     "record": ("false", "true: also run bag_recorder into RUN_DIR/bag_<time>"),
     "visualize": ("true", "true: also run mission_markers (/mission/markers for RViz / Foxglove)"),
     "foxglove": ("false", "true: also run foxglove_bridge (ws://0.0.0.0:<foxglove_port>)"),
@@ -71,15 +72,16 @@ def team_specs(args):
     return specs, run_dir
 
 
-def launch_nodes(specs, run_dir):
-    """launch_ros Nodes of NodeSpecs, each with the params file the launcher would write."""
-    return launch_support.launch_nodes(specs, run_dir, Node)
+def launch_nodes(specs, run_dir, composition="node"):
+    """launch_ros Nodes of NodeSpecs, each with the params file the launcher would write
+    (``composition="robot"``: one robot_container per robot, as dhc_launch starts it)."""
+    return launch_support.launch_nodes(specs, run_dir, Node, composition)
 
 
 def _setup(context, *args, **kwargs):
     values = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     specs, run_dir = team_specs(values)
-    return [LogInfo(msg=f"dhc team: {len(specs)} nodes, run directory {run_dir}")] + launch_nodes(specs, run_dir)
+    return [LogInfo(msg=f"dhc team: {len(specs)} nodes, run directory {run_dir}")] + launch_nodes(specs, run_dir, launch_support.composition(values))
 
 
 def generate_launch_description():

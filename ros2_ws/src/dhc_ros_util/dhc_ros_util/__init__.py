@@ -80,6 +80,23 @@ class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
 def run_node(factory, args=None, threads=2):
     """Standard ``main()``: init, build the node, spin, shut down cleanly on SIGINT/SIGTERM.
 
+    One node in its own process: :func:`run_nodes` with one factory (see there).
+    Never returns.
+    """
+    return run_nodes([factory], args, threads)
+
+
+def run_nodes(factories, args=None, threads=2):
+    """Build several nodes in ONE process and spin them in ONE executor (a composed
+    robot, like a ROS 2 component container), shut down cleanly on SIGINT/SIGTERM.
+
+    ``factories`` are called in order (each returns a node; they share the process's
+    context, so global ``--ros-args`` such as ``-r __ns:=/r1`` and every
+    ``--params-file`` apply to all of them, each node taking its own section of a
+    file). ``threads`` <= 1 selects a SingleThreadedExecutor, else a multi-threaded one
+    with that many workers. Crash isolation is per process: an exception in any node's
+    constructor or callback ends the process (status 1) with every node in it.
+
     The order of the shutdown matters and is always the same:
 
     1. SIGINT or SIGTERM only *requests* the stop (our handler; rclpy's own handler, which
@@ -116,12 +133,15 @@ def run_node(factory, args=None, threads=2):
 
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
-    node = executor = None
+    nodes = []
+    executor = None
     status = 0
     try:
-        node = factory()
+        for factory in factories:
+            nodes.append(factory())
         executor = SingleThreadedExecutor() if threads <= 1 else DrainingMultiThreadedExecutor(num_threads=threads)
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
@@ -138,12 +158,17 @@ def run_node(factory, args=None, threads=2):
     try:
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
-        shutdown = getattr(node, "on_process_exit", None)
-        if shutdown is not None:
-            shutdown()
     except Exception:
         traceback.print_exc()
         status = 1
+    for node in reversed(nodes):          # every node gets its clean-up, whatever another's did
+        try:
+            shutdown = getattr(node, "on_process_exit", None)
+            if shutdown is not None:
+                shutdown()
+        except Exception:
+            traceback.print_exc()
+            status = 1
     faulthandler.cancel_dump_traceback_later()
     exit_without_dds_teardown(status)
 

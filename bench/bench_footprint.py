@@ -1,0 +1,291 @@
+"""Per-node and per-robot footprint of the lab mission (issue 14): CPU % of one core and RSS.
+
+Runs the §VII lab mission (``ros2_ws/src/dhc_bringup/config/lab_fake_team.yaml``, 2 robots,
+recording on) through ``dhc-mission`` and samples ``/proc/<pid>/stat`` (utime + stime)
+and ``/proc/<pid>/status`` (VmRSS) of every process below it once per
+:data:`SAMPLE_PERIOD_S`. A process is named by its ROS command line (``__ns:=/r1``,
+``__node:=navigator``; a composed robot's process is ``/r1/robot_container``).
+
+For each process it reports
+
+* ``cpu_percent`` — CPU time over its whole observed life / that wall time, % of one core
+  (start-up imports included);
+* ``cpu_percent_mission`` — the same from the moment ``dhc-mission`` logs its ``mission``
+  phase (every node started) to the last sample: the steady cost while the robots drive,
+  wait and observe;
+* ``rss_mb_peak`` and ``rss_mb_mean`` — resident set size, MB (10^6 bytes).
+
+Per robot the figures of its processes are summed (the fake world and the bag recorder are
+team processes and not counted in any robot). The machine's load average is reported at the
+start, the end and as the mean of ``os.getloadavg()[0]`` over the samples: the machine is
+shared, so the figures are only comparable within one run.
+
+``bench_footprint_lab`` runs the mission twice in one run, process-per-node and with
+``composition: robot``, and compares the per-robot figures (target: composed <= 0.5x
+CPU and RSS; per-robot CPU <= 20 % of a core in fake mode).
+
+CLI (one mission, for before/after tables)::
+
+    python bench/bench_footprint.py --composition node --out /tmp/footprint.json
+"""
+import argparse
+import json
+import os
+import pathlib
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "integration"))
+sys.path.insert(0, str(ROOT / "tests"))            # domain_lease
+
+#: Period of the /proc samples, s.
+SAMPLE_PERIOD_S = 1.0
+TEAM_FILE = ROOT / "ros2_ws" / "src" / "dhc_bringup" / "config" / "lab_fake_team.yaml"
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
+_PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
+def _children_map():
+    """{ppid: [pid, ...]} of every process on the machine (one pass over /proc)."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(b")") + 2:].split()
+        out.setdefault(int(fields[1]), []).append(int(entry))
+    return out
+
+
+def descendants(pid):
+    """Every descendant pid of ``pid``."""
+    children = _children_map()
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        for c in children.get(p, ()):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def read_proc(pid):
+    """(cpu seconds user+system, rss bytes) of ``pid``, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+        with open(f"/proc/{pid}/statm", "rb") as f:
+            rss_pages = int(f.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    fields = stat[stat.rindex(b")") + 2:].split()
+    # fields[0] is field 3 (state): utime is field 14, stime field 15
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK, rss_pages * _PAGE
+
+
+def process_label(pid):
+    """``/r1/navigator`` for a ROS node process (from its ``__ns``/``__node`` remaps), else None."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            argv = f.read().decode(errors="replace").split("\0")
+    except OSError:
+        return None
+    ns = node = None
+    for a in argv:
+        if a.startswith("__ns:="):
+            ns = a[len("__ns:="):]
+        elif a.startswith("__node:="):
+            node = a[len("__node:="):]
+    if node is None:
+        return None
+    return f"{(ns or '/').rstrip('/')}/{node}"
+
+
+class Sampler(threading.Thread):
+    """Samples the CPU time and RSS of every ROS node process below ``root_pid``."""
+
+    def __init__(self, root_pid, period_s=SAMPLE_PERIOD_S):
+        super().__init__(daemon=True, name="footprint-sampler")
+        self.root_pid = root_pid
+        self.period_s = period_s
+        self.samples = {}          # label -> list of (t, cpu_s, rss_bytes)
+        self.loads = []
+        self.mission_t = None      # monotonic time of the 'mission' phase
+        self._stop = threading.Event()
+
+    def run(self):
+        labels = {}
+        while not self._stop.is_set():
+            t = time.monotonic()
+            for pid in descendants(self.root_pid):
+                if pid not in labels:
+                    labels[pid] = process_label(pid)
+                label = labels[pid]
+                if label is None:
+                    continue
+                r = read_proc(pid)
+                if r is not None:
+                    self.samples.setdefault(label, []).append((t, r[0], r[1]))
+            self.loads.append(os.getloadavg()[0])
+            self._stop.wait(self.period_s)
+
+    def stop(self):
+        self._stop.set()
+        self.join(timeout=10.0)
+
+    def table(self):
+        """{label: {cpu_percent, cpu_percent_mission, rss_mb_peak, rss_mb_mean}}."""
+        out = {}
+        for label, s in sorted(self.samples.items()):
+            if len(s) < 2:
+                continue
+            (t0, c0, _), (t1, c1, _) = s[0], s[-1]
+            row = {"cpu_percent": 100.0 * (c1 - c0) / max(t1 - t0, 1e-9),
+                   "rss_mb_peak": max(x[2] for x in s) / 1e6,
+                   "rss_mb_mean": sum(x[2] for x in s) / len(s) / 1e6,
+                   "samples": len(s)}
+            m = [x for x in s if self.mission_t is not None and x[0] >= self.mission_t]
+            if len(m) >= 2:
+                row["cpu_percent_mission"] = 100.0 * (m[-1][1] - m[0][1]) / max(m[-1][0] - m[0][0], 1e-9)
+            out[label] = row
+        return out
+
+
+def per_robot(table, robots):
+    """Sum of the node rows of each robot (``/r1/...``)."""
+    out = {}
+    for r in robots:
+        rows = [v for k, v in table.items() if k.startswith(f"/{r}/")]
+        out[r] = {"processes": len(rows),
+                  "cpu_percent": sum(v["cpu_percent"] for v in rows),
+                  "cpu_percent_mission": sum(v.get("cpu_percent_mission", 0.0) for v in rows),
+                  "rss_mb_peak": sum(v["rss_mb_peak"] for v in rows),
+                  "rss_mb_mean": sum(v["rss_mb_mean"] for v in rows)}
+    return out
+
+
+def run_lab_mission(composition="node", record=True, time_limit_s=290.0, env_extra=None, keep_dir=None):
+    """One lab mission, sampled; returns a dict (table, per robot, load, mission summary)."""
+    import yaml
+    from rosutil import node_executable
+    from domain_lease import DomainLease
+    tmp = pathlib.Path(keep_dir) if keep_dir else pathlib.Path(tempfile.mkdtemp(prefix="dhc-bench-footprint-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    doc = yaml.safe_load(TEAM_FILE.read_text())
+    doc["parameters"] = [str(TEAM_FILE.parent / p) for p in doc["parameters"]]
+    doc["record"] = bool(record)
+    if composition != "node":
+        doc["composition"] = composition
+    team = tmp / "team.yaml"
+    team.write_text(yaml.safe_dump(doc))
+    lease = DomainLease()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               **(env_extra or {}))
+    load0 = os.getloadavg()
+    t0 = time.monotonic()
+    log = open(tmp / "mission.log", "w")
+    try:
+        proc = subprocess.Popen([str(node_executable("dhc_bringup", "dhc-mission")), "--team", str(team),
+                                 "--run-dir", str(tmp / "run"), "--time-limit", str(time_limit_s)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        sampler = Sampler(proc.pid)
+        sampler.start()
+        for line in proc.stdout:
+            log.write(line)
+            if sampler.mission_t is None and re.search(r"phase mission ", line):
+                sampler.mission_t = time.monotonic()
+        code = proc.wait(timeout=time_limit_s + 60)
+        sampler.stop()
+    finally:
+        log.close()
+        lease.release()
+    wall = time.monotonic() - t0
+    summary = json.loads((tmp / "run" / "summary.json").read_text())
+    table = sampler.table()
+    robots = [r["name"] for r in doc["robots"]]
+    return {"composition": composition, "exit_code": code, "wall_s": wall,
+            "mission_time_s": summary.get("mission_time_s"), "mean_error_m": summary.get("mean_error_m"),
+            "completed": summary.get("completed"),
+            "load_average_start": list(load0), "load_average_end": list(os.getloadavg()),
+            "load_average_1min_mean": sum(sampler.loads) / max(len(sampler.loads), 1),
+            "nodes": table, "robots": per_robot(table, robots), "run_dir": str(tmp)}
+
+
+def format_table(res):
+    """The per-node table as text."""
+    lines = [f"composition={res['composition']} exit={res['exit_code']} wall={res['wall_s']:.0f}s "
+             f"mission={res['mission_time_s']} s load avg start={res['load_average_start'][0]:.2f} "
+             f"mean={res['load_average_1min_mean']:.2f} end={res['load_average_end'][0]:.2f}",
+             f"{'process':32} {'CPU % life':>10} {'CPU % mission':>13} {'RSS MB peak':>11} {'RSS MB mean':>11}"]
+    for k, v in res["nodes"].items():
+        lines.append(f"{k:32} {v['cpu_percent']:10.1f} {v.get('cpu_percent_mission', float('nan')):13.1f} "
+                     f"{v['rss_mb_peak']:11.1f} {v['rss_mb_mean']:11.1f}")
+    for r, v in res["robots"].items():
+        lines.append(f"{'robot ' + r + ' (' + str(v['processes']) + ' procs)':32} {v['cpu_percent']:10.1f} "
+                     f"{v['cpu_percent_mission']:13.1f} {v['rss_mb_peak']:11.1f} {v['rss_mb_mean']:11.1f}")
+    return "\n".join(lines)
+
+
+def _robot_mean(res, key):
+    vals = [v[key] for v in res["robots"].values()]
+    return sum(vals) / len(vals)
+
+
+def bench_footprint_lab():
+    """Lab mission: per-node/per-robot CPU and RSS, process-per-node vs composed robots."""
+    runs = {c: run_lab_mission(c) for c in ("node", "robot")}
+    node, comp = runs["node"], runs["robot"]
+    for r in runs.values():
+        print(format_table(r), file=sys.stderr)
+    measured = {"composed_cpu_percent_mission_per_robot": _robot_mean(comp, "cpu_percent_mission"),
+                "composed_cpu_percent_life_per_robot": _robot_mean(comp, "cpu_percent"),
+                "composed_rss_mb_mean_per_robot": _robot_mean(comp, "rss_mb_mean"),
+                "composed_exit_code": comp["exit_code"], "composed_wall_s": comp["wall_s"],
+                "composed_load_average_1min_mean": comp["load_average_1min_mean"]}
+    baseline = {"process_cpu_percent_mission_per_robot": _robot_mean(node, "cpu_percent_mission"),
+                "process_cpu_percent_life_per_robot": _robot_mean(node, "cpu_percent"),
+                "process_rss_mb_mean_per_robot": _robot_mean(node, "rss_mb_mean"),
+                "process_exit_code": node["exit_code"], "process_wall_s": node["wall_s"],
+                "process_load_average_1min_mean": node["load_average_1min_mean"]}
+    cpu_ratio = measured["composed_cpu_percent_mission_per_robot"] / max(
+        baseline["process_cpu_percent_mission_per_robot"], 1e-9)
+    rss_ratio = measured["composed_rss_mb_mean_per_robot"] / max(baseline["process_rss_mb_mean_per_robot"], 1e-9)
+    measured.update(cpu_ratio_composed_vs_process=cpu_ratio, rss_ratio_composed_vs_process=rss_ratio)
+    return {
+        "measured": measured,
+        "baseline": baseline,
+        "ratio": cpu_ratio,
+        "ratio_meaning": "composed / process-per-node per-robot CPU during the mission phase (<= 0.5 wanted); "
+                         "the RSS ratio is measured.rss_ratio_composed_vs_process",
+        "target": "composed per-robot CPU and RSS <= 0.5x process-per-node; per-robot CPU <= 20 % of a core",
+        "met": (node["exit_code"] == 0 and comp["exit_code"] == 0 and cpu_ratio <= 0.5 and rss_ratio <= 0.5
+                and measured["composed_cpu_percent_mission_per_robot"] <= 20.0),
+        "runs": {c: {k: v for k, v in r.items() if k != "run_dir"} for c, r in runs.items()},
+    }
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="one sampled lab mission (per-node CPU and RSS)")
+    p.add_argument("--composition", default="node", choices=("node", "robot"))
+    p.add_argument("--no-record", action="store_true")
+    p.add_argument("--out", help="write the result as JSON here")
+    p.add_argument("--keep-dir", help="run directory (default: a temporary one)")
+    args = p.parse_args(argv)
+    res = run_lab_mission(args.composition, record=not args.no_record, keep_dir=args.keep_dir)
+    print(format_table(res))
+    if args.out:
+        pathlib.Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
+    return 0 if res["exit_code"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
