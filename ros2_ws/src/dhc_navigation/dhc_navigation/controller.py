@@ -228,10 +228,11 @@ class DistanceCounter:
 
     def update(self, xy, moving):
         """Add the motion up to position ``xy`` (m, shape ``(2,)``); returns the total, m."""
-        xy = np.asarray(xy, dtype=float)[:2]
+        # called for every motion-capture pose (50 Hz): plain floats, no array per call
+        xy = (float(xy[0]), float(xy[1]))
         if self._anchor is None:
             self._anchor = xy
-        step = float(np.linalg.norm(xy - self._anchor))
+        step = math.hypot(xy[0] - self._anchor[0], xy[1] - self._anchor[1])
         if moving and step >= self.step_m:
             self.distance += step
             self._anchor = xy

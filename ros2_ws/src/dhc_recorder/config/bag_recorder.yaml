@@ -21,3 +21,5 @@ bag_recorder:
   flush_period_s: 1.0
   # 'TOPIC TYPE [latched]' entries subscribed at start, before any publisher exists, so their first messages are not lost to discovery delays
   expected_topics: ['']
+  # record every Nth image stamp of each camera (both images of a pair together); 1 = every image, 0 = no images [pairs]
+  image_every: 1

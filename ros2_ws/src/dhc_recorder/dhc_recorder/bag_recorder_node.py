@@ -19,7 +19,14 @@ has subscribed (a triangulation node's first observation right after its start, 
 ``expected_topics`` closes that gap for topics known in advance: they are subscribed at
 start (reliable; transient local when marked ``latched``), and their bag connection is
 made at their first message, with the publishers' QoS and type hash of that moment.
+
+Images (``sensor_msgs/Image`` and ``CompressedImage``) can be decimated or left out:
+``image_every`` N keeps every Nth image *stamp* of each camera group (the topics that
+share a parent below the camera, ``/r1/stereo`` for ``/r1/stereo/left/image_raw``), so
+the left and right image of a pair are kept or dropped together and a replay still finds
+complete pairs; 0 records no image at all.
 """
+import collections
 import pathlib
 import threading
 import time
@@ -45,7 +52,67 @@ PARAMETERS = {
     "flush_period_s": (1.0, "write buffered messages to disk at least this often [s]; 0 = only at close"),
     "expected_topics": ([""], "'TOPIC TYPE [latched]' entries subscribed at start, before any publisher "
                               "exists, so their first messages are not lost to discovery delays"),
+    "image_every": (1, "record every Nth image stamp of each camera (both images of a pair together); "
+                       "1 = every image, 0 = no images [pairs]"),
 }
+#: Message types ``image_every`` applies to.
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+#: Decisions remembered per camera group (the stamps of the latest pairs).
+_DECISIONS_KEPT = 64
+
+
+def image_group(topic):
+    """The camera group of an image topic: its name without the last two tokens
+    (``/r1/stereo`` for ``/r1/stereo/left/image_raw``), or its parent for short names."""
+    parts = topic.rstrip("/").split("/")
+    return "/".join(parts[:-2]) if len(parts) > 3 else "/".join(parts[:-1])
+
+
+def cdr_header_stamp(data):
+    """(sec, nanosec) of the ``std_msgs/Header`` that starts a CDR message (4-byte
+    encapsulation header, then int32 sec and uint32 nanosec, little or big endian),
+    or None when the bytes are too short."""
+    if len(data) < 12:
+        return None
+    order = "little" if data[1] & 1 else "big"
+    return (int.from_bytes(data[4:8], order, signed=True), int.from_bytes(data[8:12], order))
+
+
+class ImageDecimator:
+    """Keeps every ``every``-th image stamp of each camera group (see module docstring).
+
+    Parameters
+    ----------
+    every : int
+        >= 0; 1 keeps every image, 0 none.
+    """
+
+    def __init__(self, every):
+        if isinstance(every, bool) or not isinstance(every, int) or every < 0:
+            raise ValueError(f"image_every must be an integer >= 0, got {every!r}")
+        self.every = every
+        self._count = collections.Counter()               # group -> stamps seen
+        self._decided = {}                                # group -> OrderedDict stamp -> keep
+        self._lock = threading.Lock()
+
+    def keep(self, topic, data):
+        """Whether to record this image message (raw CDR ``data``) of ``topic``."""
+        if self.every == 1:
+            return True
+        if self.every == 0:
+            return False
+        stamp = cdr_header_stamp(data)
+        if stamp is None:
+            return True                                   # not ours to judge: the bag gets it
+        group = image_group(topic)
+        with self._lock:
+            decided = self._decided.setdefault(group, collections.OrderedDict())
+            if stamp not in decided:
+                decided[stamp] = self._count[group] % self.every == 0
+                self._count[group] += 1
+                while len(decided) > _DECISIONS_KEPT:
+                    decided.popitem(last=False)
+            return decided[stamp]
 
 
 class BagRecorder(Node):
@@ -59,6 +126,8 @@ class BagRecorder(Node):
         self.writer = BagWriter(pathlib.Path(out).resolve(), TypeLibrary(), storage=self.p["storage"],
                                 max_queue=int(self.p["max_queue"]),
                                 flush_period_s=float(self.p["flush_period_s"])).open()
+        self.images = ImageDecimator(int(self.p["image_every"]))
+        self.image_topics = set()
         self.subs = {}
         self.expected = {}              # expected topic -> type (connection made at the first message)
         self.skipped = {}               # topic -> reason (logged once)
@@ -78,7 +147,7 @@ class BagRecorder(Node):
         if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] != "latched"):
             raise ValueError(f"expected_topics: {entry!r} is not 'TOPIC TYPE [latched]'")
         topic, msgtype = parts[0], normalize_type_name(parts[1])
-        if not self.wants(topic):
+        if not self.wants(topic) or not self._wants_type(topic, msgtype):
             return
         try:
             cls = message_class(msgtype)
@@ -106,6 +175,18 @@ class BagRecorder(Node):
             self.writer.add_topic(topic, msgtype, [offered_qos(p) for p in pubs],
                                   type_hash if type_hash.startswith("RIHS01_") else None)
 
+    def _wants_type(self, topic, msgtype):
+        """False for image topics when ``image_every`` is 0 (logged once); notes image topics."""
+        if msgtype not in IMAGE_TYPES:
+            return True
+        if self.images.every == 0:
+            if topic not in self.skipped:
+                self.skipped[topic] = "image_every: 0"
+                self.get_logger().info(f"not recording {topic}: images off (image_every: 0)")
+            return False
+        self.image_topics.add(topic)
+        return True
+
     def _skip(self, topic, reason):
         if self.skipped.get(topic) != reason:
             self.skipped[topic] = reason
@@ -121,6 +202,8 @@ class BagRecorder(Node):
             if not pubs:
                 continue                  # no publisher yet: its QoS is unknown
             msgtype = types[0]
+            if not self._wants_type(topic, msgtype):
+                continue
             if len(types) > 1:
                 self._skip(topic, f"several types {types}; recording only {msgtype}")
             pubs = [p for p in pubs if p.topic_type == msgtype] or pubs
@@ -144,6 +227,8 @@ class BagRecorder(Node):
             self.get_logger().info(f"recording {topic} [{msgtype}]")
 
     def _on_message(self, topic, data, info):
+        if topic in self.image_topics and not self.images.keep(topic, data):
+            return
         if topic not in self.writer.topics and topic in self.expected:
             self._declare_expected(topic)
         stamp = None

@@ -4,8 +4,10 @@ import time
 
 #: (package, executable) of the recorder node.
 RECORDER_NODE = ("dhc_recorder", "bag_recorder")
-#: Topics never worth recording: parameter change events of every node.
-DEFAULT_EXCLUDE = ("^/parameter_events$",)
+#: Topics not worth recording: parameter change events of every node, and the fake world's
+#: ground truth of each robot's base and pan (100 messages/s per robot, used only by the
+#: fake cameras; a replay takes mocap/pose and joint_states, as the robot's nodes do).
+DEFAULT_EXCLUDE = ("^/parameter_events$", "/fake/(base|pan)_truth$")
 
 
 #: Per-robot topics whose first messages matter for dhc-replay: (suffix, type, latched).

@@ -89,7 +89,10 @@ class TriangulationKf(Node):
         self.create_subscription(Image, "stereo/left/image_raw", lambda m: self._on_image(0, m), IMAGES)
         self.create_subscription(Image, "stereo/right/image_raw", lambda m: self._on_image(1, m), IMAGES)
         self.create_timer(1.0, self._publish_estimates)
-        self.create_timer(0.05, self._drain)
+        # a pair is processed as soon as its pose and pan arrive (_drain runs on every pose,
+        # pan angle and image); this timer only ends the wait of a pair whose inputs never
+        # come (inputs_late), so a quarter of input_wait_s is fine enough (was a 20 Hz poll)
+        self.create_timer(min(0.5, max(0.05, float(self.p["input_wait_s"]) / 4.0)), self._drain)
 
     def _on_pose(self, msg):
         self.poses.add(stamp_ns(msg.header), (msg.pose.position.x, msg.pose.position.y,
