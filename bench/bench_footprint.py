@@ -289,6 +289,92 @@ def bench_footprint_lab():
     }
 
 
+#: Seconds an idle robot is sampled for, once its drivers are active.
+IDLE_SAMPLE_S = 40.0
+
+
+def run_idle_robot(composition, bundle, sample_s=IDLE_SAMPLE_S, start_timeout_s=300.0):
+    """One robot (r1 of the lab team) and the fake world, started with the launcher's
+    :class:`Supervisor` and left idle (no mission: nothing assigns a task) once the
+    lifecycle manager has both drivers active; returns {process: row} over ``sample_s``."""
+    import yaml
+    from dhc_bringup import team as team_mod
+    from dhc_bringup.launcher import Supervisor
+    from domain_lease import DomainLease
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix=f"dhc-bench-idle-{composition}-"))
+    src = yaml.safe_load(TEAM_FILE.read_text())
+    doc = {"name": "idle", "bundle": str(bundle), "use_fake_hardware": True, "lifecycle_manager": True,
+           "composition": composition, "parameters": [str(TEAM_FILE.parent / p) for p in src["parameters"]],
+           "robots": [src["robots"][0]]}
+    (tmp / "team.yaml").write_text(yaml.safe_dump(doc))
+    team = team_mod.load_team(tmp / "team.yaml")
+    lease = DomainLease()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    run = tmp / "run"
+    sup = Supervisor(team_mod.node_specs(team, bundle, run), run, env=env, composition=composition)
+    load0 = os.getloadavg()
+    try:
+        sup.start()
+        log = run / "logs" / ("r1__robot_container.log" if composition == "robot" else "r1__lifecycle_manager.log")
+        deadline = time.monotonic() + start_timeout_s
+        while "servo_driver: active" not in (log.read_text(errors="replace") if log.exists() else ""):
+            if time.monotonic() > deadline or not sup.alive("/r1"):
+                raise RuntimeError(f"r1 did not come up within {start_timeout_s:.0f} s (see {log})")
+            time.sleep(0.5)
+        samples = {}
+        t_end = time.monotonic() + sample_s
+        while True:
+            t = time.monotonic()
+            for n in sup.nodes:
+                r = read_proc(n.process.pid)
+                if r is not None:
+                    samples.setdefault(n.label, []).append((t, r[0], r[1]))
+            if t >= t_end:
+                break
+            time.sleep(SAMPLE_PERIOD_S)
+        deaths = list(sup.deaths)
+    finally:
+        sup.stop(grace_s=10.0)
+        lease.release()
+    out = {}
+    for label, s in samples.items():
+        (t0, c0, _), (t1, c1, _) = s[0], s[-1]
+        out[label] = {"cpu_percent": 100.0 * (c1 - c0) / max(t1 - t0, 1e-9),
+                      "rss_mb_mean": sum(x[2] for x in s) / len(s) / 1e6, "rss_mb_peak": max(x[2] for x in s) / 1e6}
+    robot = [v for k, v in out.items() if k.startswith("/r1/")]
+    return {"nodes": out, "deaths": deaths, "load_average_start": list(load0), "load_average_end": list(os.getloadavg()),
+            "robot_cpu_percent": sum(v["cpu_percent"] for v in robot),
+            "robot_rss_mb_mean": sum(v["rss_mb_mean"] for v in robot), "robot_processes": len(robot)}
+
+
+def bench_footprint_idle_robot():
+    """One idle robot on fake hardware (drivers active, no task): process-per-node vs composed,
+    per-robot CPU and RSS. Not a mission (the lab mission is bench_footprint_lab)."""
+    from planner_core.bundle import build_bundle
+    from planner_core.scenario import load_scenario
+    bundle = pathlib.Path(tempfile.mkdtemp(prefix="dhc-bench-idle-bundle-")) / "lab"
+    build_bundle(load_scenario("vii-lab"), bundle, workers=1, progress=False)
+    runs = {c: run_idle_robot(c, bundle) for c in ("node", "robot")}
+    node, comp = runs["node"], runs["robot"]
+    cpu_ratio = comp["robot_cpu_percent"] / max(node["robot_cpu_percent"], 1e-9)
+    rss_ratio = comp["robot_rss_mb_mean"] / max(node["robot_rss_mb_mean"], 1e-9)
+    return {
+        "measured": {"composed_robot_cpu_percent": comp["robot_cpu_percent"],
+                     "composed_robot_rss_mb_mean": comp["robot_rss_mb_mean"],
+                     "cpu_ratio_composed_vs_process": cpu_ratio, "rss_ratio_composed_vs_process": rss_ratio,
+                     "composed_load_average_end_1min": comp["load_average_end"][0]},
+        "baseline": {"process_robot_cpu_percent": node["robot_cpu_percent"],
+                     "process_robot_rss_mb_mean": node["robot_rss_mb_mean"],
+                     "process_robot_processes": node["robot_processes"],
+                     "process_load_average_end_1min": node["load_average_end"][0]},
+        "ratio": cpu_ratio,
+        "ratio_meaning": "composed / process-per-node CPU of one idle robot (<= 0.5 wanted); RSS ratio in measured",
+        "target": "composed per-robot CPU and RSS <= 0.5x process-per-node (idle robot, drivers active)",
+        "met": cpu_ratio <= 0.5 and rss_ratio <= 0.5 and not node["deaths"] and not comp["deaths"],
+        "runs": runs,
+    }
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description="one sampled lab mission (per-node CPU and RSS)")
     p.add_argument("--composition", default="node", choices=("node", "robot"))

@@ -32,7 +32,7 @@ def discover():
         spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
-        for attr, fn in vars(module).items():
+        for attr, fn in list(vars(module).items()):   # a warning adds __warningregistry__
             if attr.startswith("bench_") and callable(fn):
                 yield attr[len("bench_"):], fn
 
