@@ -22,6 +22,10 @@ team processes and not counted in any robot). The machine's load average is repo
 start, the end and as the mean of ``os.getloadavg()[0]`` over the samples: the machine is
 shared, so the figures are only comparable within one run.
 
+Missions get ``--time-limit 600`` (a loaded machine stretches the set-up to minutes).
+``bench_footprint_idle_robot`` starts one robot and the fake world (no mission) in both
+modes and samples it idle, drivers active, for :data:`IDLE_SAMPLE_S`.
+
 ``bench_footprint_lab`` runs the mission twice in one run, process-per-node and with
 ``composition: robot``, and compares the per-robot figures (target: composed <= 0.5x
 CPU and RSS; per-robot CPU <= 20 % of a core in fake mode).
@@ -183,7 +187,7 @@ def per_robot(table, robots):
     return out
 
 
-def run_lab_mission(composition="node", record=True, time_limit_s=290.0, env_extra=None, keep_dir=None):
+def run_lab_mission(composition="node", record=True, time_limit_s=600.0, env_extra=None, keep_dir=None):
     """One lab mission, sampled; returns a dict (table, per robot, load, mission summary)."""
     import yaml
     from rosutil import node_executable
