@@ -23,3 +23,5 @@ bag_recorder:
   expected_topics: ['']
   # longest the shutdown may take to write the queued messages and the bag's metadata before the process dumps its stacks and exits 1 [s] (dhc-mission sends SIGKILL 18 s after SIGINT)
   close_timeout_s: 15.0
+  # record every Nth image stamp of each camera (both images of a pair together); 1 = every image, 0 = no images [pairs]
+  image_every: 1
