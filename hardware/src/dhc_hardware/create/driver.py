@@ -390,6 +390,29 @@ class CreateDriver:
         self.close()
 
     # ------------------------------------------------------------------ public API
+    #: Configuration fields :meth:`reconfigure` may change while the driver runs.
+    RECONFIGURABLE = ("deadman_timeout_s", "max_speed_mps", "max_wheel_speed_mm_s", "auto_resume_safe",
+                      "auto_resume_delay_s")
+
+    def reconfigure(self, **changes):
+        """Change limits while the driver runs (validated like the constructor's arguments).
+
+        Parameters
+        ----------
+        **changes
+            Any of :attr:`RECONFIGURABLE` (units in the names); the next command, deadman
+            check and auto-resume use the new values.
+
+        Raises
+        ------
+        HardwareConfigError
+            An unknown field or an invalid value; nothing is changed then.
+        """
+        unknown = sorted(set(changes) - set(self.RECONFIGURABLE))
+        if unknown:
+            raise HardwareConfigError(f"{unknown}: not changeable at run time (only {self.RECONFIGURABLE})")
+        self.config = dataclasses.replace(self.config, **changes)   # __post_init__ validates
+
     def set_velocity(self, v_mps, w_radps):
         """Command forward speed ``v_mps`` (m/s) and yaw rate ``w_radps`` (rad/s, CCW +).
 

@@ -220,6 +220,36 @@ class Create3Base:
             self._docked = bool(is_docked)
 
     # ---------------------------------------------------------------- stack -> robot
+    #: Attributes :meth:`reconfigure` may change while the bridge runs.
+    RECONFIGURABLE = ("deadman_timeout_s", "max_speed_mps", "max_wheel_speed_mps", "feedback_timeout_s",
+                      "stop_speed_tolerance", "auto_resume_safe", "auto_resume_delay_s")
+
+    def reconfigure(self, **changes):
+        """Change limits while the bridge runs (validated like the constructor's arguments).
+
+        Raises
+        ------
+        HardwareConfigError
+            An unknown name or an invalid value; nothing is changed then.
+        """
+        unknown = sorted(set(changes) - set(self.RECONFIGURABLE))
+        if unknown:
+            raise HardwareConfigError(f"{unknown}: not changeable at run time (only {self.RECONFIGURABLE})")
+        new = {}
+        for name, value in changes.items():
+            if name == "auto_resume_safe":
+                if not isinstance(value, bool):
+                    raise HardwareConfigError(f"auto_resume_safe: must be a bool, got {value!r}")
+                new[name] = value
+                continue
+            new[name] = _positive(name, value)
+            if name in ("max_speed_mps", "max_wheel_speed_mps") and new[name] > CREATE3_MAX_WHEEL_SPEED_MPS + 1e-9:
+                raise HardwareConfigError(f"{name}: the Create 3 drives at most {CREATE3_MAX_WHEEL_SPEED_MPS} m/s, "
+                                          f"got {value}")
+        with self._lock:
+            for name, value in new.items():
+                setattr(self, name, value)
+
     def set_velocity(self, v_mps, w_radps):
         """Clamp and forward one velocity command (refused while not ``ok``)."""
         try:

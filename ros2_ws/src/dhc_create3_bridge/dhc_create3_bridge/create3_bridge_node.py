@@ -1,14 +1,17 @@
 """``create3_bridge``: an iRobot Create 3 (or TurtleBot 4) base in place of ``create_driver``.
 
 Towards the stack it keeps create_driver's contract: subscribes ``cmd_vel``
-(geometry_msgs/Twist); publishes ``odom`` (nav_msgs/Odometry), ``hazards``
-(dhc_interfaces/CreateHazards), ``battery`` (sensor_msgs/BatteryState) and
+(geometry_msgs/Twist, or TwistStamped with ``enable_stamped_cmd_vel``); publishes ``odom``
+(nav_msgs/Odometry), ``hazards`` (dhc_interfaces/CreateHazards), ``battery`` (sensor_msgs/BatteryState) and
 ``diagnostics``; serves ``resume_safe`` (std_srvs/Trigger). Towards the robot it talks
 to the robot's own topics under ``robot_namespace``: publishes its ``cmd_vel``
 (Twist), subscribes ``odom``, ``hazard_detection``, ``kidnap_status``, ``dock_status``
 and ``battery_state``. Clamping, deadman, the hazard latch, odometry-stall detection and
 the stop confirmation are done by :class:`dhc_hardware.create3.base.Create3Base`; this
-node only maps topics and parameters to its calls.
+node only maps topics and parameters to its calls. A runtime set of the speed limits, the
+deadman / feedback timeouts, the stop tolerance or the auto-resume parameters is re-applied
+to the running base (:meth:`~dhc_hardware.create3.base.Create3Base.reconfigure`); the
+others are read-only.
 """
 import math
 
@@ -32,24 +35,31 @@ PARAMETERS = {
     "robot_qos_reliability": ("best_effort", "reliability of the subscriptions to the robot's topics: "
                                              "best_effort (matches reliable and best-effort publishers) "
                                              "or reliable"),
-    "robot_qos_depth": (5, "queue depth of the robot topics' QoS [messages]"),
+    "robot_qos_depth": (5, "queue depth of the robot topics' QoS [messages]", {"range": (1, 1000)}),
     "robot_cmd_vel_stamped": (False, "false: geometry_msgs/Twist on the robot's cmd_vel; true: "
                                      "geometry_msgs/TwistStamped on its cmd_vel_stamped (firmware I.x)"),
     "deadman_timeout_s": (0.2, "a zero command goes to the robot when no cmd_vel arrived for this long; "
-                               "the robot's own timeout (0.5 s) stays as a second line [s]"),
-    "max_speed_mps": (0.3, "forward speed limit, at most the Create 3's 0.306 [m/s]"),
-    "max_wheel_speed_mps": (0.306, "per-wheel speed limit, at most 0.306 (safety_override none) [m/s]"),
+                               "the robot's own timeout (0.5 s) stays as a second line [s]",
+                               {"range": (0.02, 5.0), "dynamic": True}),
+    "max_speed_mps": (0.3, "forward speed limit, at most the Create 3's 0.306 [m/s]",
+                      {"range": (0.01, 0.306), "dynamic": True}),
+    "max_wheel_speed_mps": (0.306, "per-wheel speed limit, at most 0.306 (safety_override none) [m/s]",
+                            {"range": (0.01, 0.306), "dynamic": True}),
     "feedback_timeout_s": (0.5, "no odom from the robot for this long = 'no feedback': zero command, "
-                                "cmd_vel refused (the robot publishes odom at 20 Hz) [s]"),
+                                "cmd_vel refused (the robot publishes odom at 20 Hz) [s]",
+                                {"range": (0.05, 10.0), "dynamic": True}),
     "stop_speed_tolerance": (0.005, "|v| [m/s] and |w| [rad/s] in the robot's odom below which a stop "
-                                    "counts as confirmed"),
+                                    "counts as confirmed", {"range": (0.0001, 0.1), "dynamic": True}),
     "auto_resume_safe": (False, "after a hazard stop (cliff, wheel drop, kidnap) drive again by itself once "
-                                "the hazard has cleared; off: call resume_safe"),
-    "auto_resume_delay_s": (1.0, "with auto_resume_safe: time the hazards must stay clear [s]"),
-    "tick_rate_hz": (50.0, "rate of the deadman / feedback supervision [Hz]"),
+                                "the hazard has cleared; off: call resume_safe", {"dynamic": True}),
+    "auto_resume_delay_s": (1.0, "with auto_resume_safe: time the hazards must stay clear [s]",
+                            {"range": (0.1, 60.0), "dynamic": True}),
+    "tick_rate_hz": (50.0, "rate of the deadman / feedback supervision [Hz]", {"range": (1.0, 500.0)}),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),
     "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/'"),
+    "enable_stamped_cmd_vel": (False, "false: this node's cmd_vel is geometry_msgs/Twist; true: "
+                                      "geometry_msgs/TwistStamped (Nav2's parameter of the same name)"),
     "autostart": (True, "configure and activate at start"),
 }
 
@@ -74,7 +84,7 @@ class Create3BridgeNode(LifecycleNode):
 
     def __init__(self):
         super().__init__("create3_bridge")
-        self.p = declare_parameters(self, PARAMETERS)
+        self.p = declare_parameters(self, PARAMETERS, apply=self._apply_parameters)
         try:
             from irobot_create_msgs.msg import DockStatus, HazardDetectionVector, KidnapStatus
         except ImportError as exc:
@@ -96,7 +106,10 @@ class Create3BridgeNode(LifecycleNode):
             self.robot_cmd_pub = self.create_publisher(TwistStamped, f"{ns}/cmd_vel_stamped", cmd_qos)
         else:
             self.robot_cmd_pub = self.create_publisher(Twist, f"{ns}/cmd_vel", cmd_qos)
-        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
+        if self.p["enable_stamped_cmd_vel"]:
+            self.create_subscription(TwistStamped, "cmd_vel", lambda m: self._on_cmd_vel(m.twist), RELIABLE)
+        else:
+            self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
         self.create_subscription(Odometry, f"{ns}/odom", self._on_robot_odom, qos)
         self.create_subscription(HazardDetectionVector, f"{ns}/hazard_detection", self._on_robot_hazards, qos)
         self.create_subscription(KidnapStatus, f"{ns}/kidnap_status", self._on_robot_kidnap, qos)
@@ -104,6 +117,12 @@ class Create3BridgeNode(LifecycleNode):
         self.create_subscription(BatteryState, f"{ns}/battery_state", self._on_robot_battery, qos)
         self.create_service(Trigger, "resume_safe", self._on_resume_safe)
         lifecycle_autostart(self)
+
+    def _apply_parameters(self, changes):
+        """Runtime set of dynamic parameters: re-applied to the running base (configure reads ``self.p``)."""
+        base = self.base
+        if base is not None:
+            base.reconfigure(**changes)         # HardwareConfigError (a ValueError) refuses the set
 
     # lifecycle ------------------------------------------------------------------------
     def on_configure(self, state):

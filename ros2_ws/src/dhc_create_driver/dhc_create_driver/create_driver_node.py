@@ -1,17 +1,20 @@
 """``create_driver``: iRobot Create base as a lifecycle node (Safe mode only, never Full).
 
-Subscribes ``cmd_vel`` (geometry_msgs/Twist: linear.x m/s, angular.z rad/s); publishes
+Subscribes ``cmd_vel`` (geometry_msgs/Twist: linear.x m/s, angular.z rad/s; or
+geometry_msgs/TwistStamped with ``enable_stamped_cmd_vel``, as Nav2 on Jazzy sends); publishes
 ``odom`` (nav_msgs/Odometry), ``hazards`` (dhc_interfaces/CreateHazards: bumps, wheel
 drops, cliffs, OI mode, stop reason), ``battery`` (sensor_msgs/BatteryState) and
 ``diagnostics``; serves ``resume_safe`` (std_srvs/Trigger) to leave Passive after a
 wheel drop / cliff. The deadman (wheels stop when cmd_vel goes silent), clamping,
 Passive detection and reconnection are done by :class:`dhc_hardware.create.CreateDriver`;
-this node only maps topics and parameters to its calls.
+this node only maps topics and parameters to its calls. A runtime set of the speed limits,
+the deadman timeout or the auto-resume parameters is re-applied to the running driver
+(:meth:`~dhc_hardware.create.driver.CreateDriver.reconfigure`); the others are read-only.
 """
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import BatteryState
@@ -25,23 +28,29 @@ PARAMETERS = {
     "port": ("/dev/dhc_create", "serial device of the Create (USB cable / FTDI); /dev/dhc_create is the "
                                 "link made by the shipped udev rules (udev/99-dhc-serial.rules)"),
     "model": ("create2", "robot model: create2 (115200 baud, encoder odometry) or create1 (57600 baud)"),
-    "baud": (0, "serial baud rate [bit/s]; 0 = the model's default"),
-    "deadman_timeout_s": (0.2, "wheels stop when no cmd_vel arrived for this long [s]"),
-    "max_speed_mps": (0.3, "forward speed limit [m/s]"),
-    "max_wheel_speed_mm_s": (500, "per-wheel speed limit [mm/s] (OI maximum 500)"),
-    "reconnect_period_s": (0.5, "retry period after the port disappeared [s]"),
-    "feedback_timeout_s": (0.25, "no sensor frame for this long = 'no feedback' [s]"),
+    "baud": (0, "serial baud rate [bit/s]; 0 = the model's default", {"range": (0, 1000000)}),
+    "deadman_timeout_s": (0.2, "wheels stop when no cmd_vel arrived for this long [s]",
+                          {"range": (0.02, 5.0), "dynamic": True}),
+    "max_speed_mps": (0.3, "forward speed limit [m/s]", {"range": (0.01, 0.5), "dynamic": True}),
+    "max_wheel_speed_mm_s": (500, "per-wheel speed limit [mm/s] (OI maximum 500)",
+                             {"range": (1, 500), "dynamic": True}),
+    "reconnect_period_s": (0.5, "retry period after the port disappeared [s]", {"range": (0.05, 60.0)}),
+    "feedback_timeout_s": (0.25, "no sensor frame for this long = 'no feedback' [s]", {"range": (0.02, 10.0)}),
     "auto_resume_safe": (False, "after a Passive fall-back (cliff, wheel drop) return to Safe by itself once "
                                 "the hazard has cleared; off: call resume_safe (a Create 2 left in Passive "
-                                "sleeps after 5 minutes)"),
-    "auto_resume_delay_s": (1.0, "with auto_resume_safe: time the hazards must stay clear [s]"),
+                                "sleeps after 5 minutes)", {"dynamic": True}),
+    "auto_resume_delay_s": (1.0, "with auto_resume_safe: time the hazards must stay clear [s]",
+                            {"range": (0.1, 60.0), "dynamic": True}),
     "angle_read_period_s": (1.0, "create1 only: read the angle packet once per this period (each read "
                                  "drops the fraction of a degree) and predict the heading in between from "
-                                 "the requested wheel speeds; 0 = angle in every 15 ms frame [s]"),
-    "odom_rate_hz": (50.0, "odom publish rate [Hz]"),
+                                 "the requested wheel speeds; 0 = angle in every 15 ms frame [s]",
+                                 {"range": (0.0, 60.0)}),
+    "odom_rate_hz": (50.0, "odom publish rate [Hz]", {"range": (1.0, 200.0)}),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),
     "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/'"),
+    "enable_stamped_cmd_vel": (False, "false: cmd_vel is geometry_msgs/Twist; true: geometry_msgs/TwistStamped "
+                                      "(Nav2's parameter of the same name)"),
     "autostart": (True, "configure and activate at start"),
 }
 
@@ -51,7 +60,7 @@ class CreateDriverNode(LifecycleNode):
 
     def __init__(self):
         super().__init__("create_driver")
-        self.p = declare_parameters(self, PARAMETERS)
+        self.p = declare_parameters(self, PARAMETERS, apply=self._apply_parameters)
         self.active = False                     # lifecycle state "active": commands are executed
         self.driver = None
         self._timers = []
@@ -61,9 +70,18 @@ class CreateDriverNode(LifecycleNode):
         self.hazard_pub = self.create_lifecycle_publisher(CreateHazards, "hazards", RELIABLE)
         self.battery_pub = self.create_lifecycle_publisher(BatteryState, "battery", RELIABLE)
         self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", RELIABLE)
-        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
+        if self.p["enable_stamped_cmd_vel"]:
+            self.create_subscription(TwistStamped, "cmd_vel", lambda m: self._on_cmd_vel(m.twist), RELIABLE)
+        else:
+            self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
         self.create_service(Trigger, "resume_safe", self._on_resume_safe)
         lifecycle_autostart(self)
+
+    def _apply_parameters(self, changes):
+        """Runtime set of dynamic parameters: re-applied to the running driver (configure reads ``self.p``)."""
+        driver = self.driver
+        if driver is not None:
+            driver.reconfigure(**changes)       # HardwareConfigError (a ValueError) refuses the set
 
     # lifecycle ------------------------------------------------------------------------
     def on_configure(self, state):

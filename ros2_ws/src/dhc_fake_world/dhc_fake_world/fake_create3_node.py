@@ -127,8 +127,9 @@ FAULTS = ("bump", "cliff", "kidnap", "odom_stall", "stall", "wheel_drop")
 PARAMETERS = {
     "robot_namespace": ("create3", "namespace of the fake robot's topics (relative to this node's)"),
     "start_pose": ([0.0, 0.0, 0.0], "start pose [x m, y m, yaw rad]; the origin of the robot's odom"),
-    "odom_rate_hz": (20.0, "odom rate (the real robot: 20) [Hz]"),
-    "hazard_rate_hz": (20.0, "hazard_detection and kidnap_status rate (the real robot: 62) [Hz]"),
+    "odom_rate_hz": (20.0, "odom rate (the real robot: 20) [Hz]", {"range": (0.1, 1000.0)}),
+    "hazard_rate_hz": (20.0, "hazard_detection and kidnap_status rate (the real robot: 62) [Hz]",
+                       {"range": (0.1, 1000.0)}),
 }
 
 

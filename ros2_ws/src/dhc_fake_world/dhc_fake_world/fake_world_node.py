@@ -44,17 +44,20 @@ PARAMETERS = {
     "device_dir": ("/tmp/dhc-dev", "directory of the simulated devices' pty links"),
     "truth_path": ("", "where to write the ground truth JSON (default: <device_dir>/../world_truth.json)"),
     "truth_mode": ("sample_prior", "'sample_prior' (truth = prior mean + scale * N(0, prior cov)) or 'prior_mean'"),
-    "truth_sigma_scale": (0.5, "scale of the prior standard deviation when sampling the truth (< 1: the prior is conservative)"),
-    "seed": (1, "seed of the ground truth and of the simulators' faults"),
-    "mocap_rate_hz": (50.0, "motion-capture pose rate [Hz]"),
-    "mocap_noise_m": (0.001, "motion-capture position noise, standard deviation [m]"),
-    "mocap_noise_rad": (0.002, "motion-capture yaw noise, standard deviation [rad]"),
+    "truth_sigma_scale": (0.5, "scale of the prior standard deviation when sampling the truth (< 1: the prior is conservative)",
+                          {"range": (0.0, 10.0)}),
+    "seed": (1, "seed of the ground truth and of the simulators' faults", {"range": (0, 2147483647)}),
+    "mocap_rate_hz": (50.0, "motion-capture pose rate [Hz]", {"range": (1.0, 1000.0)}),
+    "mocap_noise_m": (0.001, "motion-capture position noise, standard deviation [m]",
+                      {"range": (0.0, 1.0), "dynamic": True}),
+    "mocap_noise_rad": (0.002, "motion-capture yaw noise, standard deviation [rad]",
+                        {"range": (0.0, 1.0), "dynamic": True}),
     "create_model": ("create2", "simulated robot model of the serial-base robots: create2 or create1"),
     "robot_models": ([""], "per robot (same order as robot_names): create2 or create1, overriding "
                            "create_model; '' or a shorter list = create_model"),
     "create3_namespaces": ([""], "per robot (same order as robot_names): the namespace of its fake Create 3's "
                                  "topics (e.g. /r2/create3), '' = a serial Create on a pty"),
-    "servo_max_speed_rad_s": (4.8, "simulated servo speed limit [rad/s]"),
+    "servo_max_speed_rad_s": (4.8, "simulated servo speed limit [rad/s]", {"range": (0.01, 100.0)}),
     "map_frame": ("map", "frame id of all world poses"),
 }
 

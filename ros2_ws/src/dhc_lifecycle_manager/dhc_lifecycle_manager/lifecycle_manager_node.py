@@ -27,11 +27,13 @@ from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, run_n
 PARAMETERS = {
     "node_names": (["create_driver", "servo_driver"], "managed lifecycle nodes (relative names), in bring-up order"),
     "autostart": (True, "bring the managed nodes up at start (else wait for lifecycle_manager/startup)"),
-    "check_period_s": (0.5, "state polling and transition period [s]"),
-    "transition_timeout_s": (10.0, "a state query or transition unanswered this long counts as failed [s]"),
-    "retry_period_s": (2.0, "wait before retrying a failed transition of a node [s]"),
-    "wait_for_node_s": (10.0, "a node that does not answer holds back the later ones this long [s]"),
-    "keep_active": (True, "bring back a managed node that leaves 'active' after startup"),
+    "check_period_s": (0.5, "state polling and transition period [s]", {"range": (0.01, 60.0)}),
+    "transition_timeout_s": (10.0, "a state query or transition unanswered this long counts as failed [s]",
+                             {"range": (0.1, 600.0), "dynamic": True}),
+    "retry_period_s": (2.0, "wait before retrying a failed transition of a node [s]", {"range": (0.01, 600.0)}),
+    "wait_for_node_s": (10.0, "a node that does not answer holds back the later ones this long [s]",
+                        {"range": (0.0, 3600.0)}),
+    "keep_active": (True, "bring back a managed node that leaves 'active' after startup", {"dynamic": True}),
 }
 
 TRANSITION_IDS = {"configure": Transition.TRANSITION_CONFIGURE,
@@ -45,9 +47,6 @@ class LifecycleManager(Node):
     def __init__(self):
         super().__init__("lifecycle_manager")
         self.p = declare_parameters(self, PARAMETERS)
-        for name in ("check_period_s", "transition_timeout_s"):
-            if not self.p[name] > 0.0:
-                raise ValueError(f"{name} must be > 0, got {self.p[name]!r}")
         self.sequencer = LifecycleSequencer(self.p["node_names"], self.p["retry_period_s"],
                                             self.p["wait_for_node_s"], now=time.monotonic())
         self.acting = bool(self.p["autostart"])      # driving toward the goal (else monitoring only)

@@ -24,7 +24,13 @@ robot then stops where it is and reports the target finished. Otherwise it keeps
 
 Subscribes ``mocap/pose`` (PoseStamped), ``auction/task`` (NavigationTask, latched),
 ``joint_states``, ``landmarks/estimates`` and the teammates' ``/<mate>/task_status``;
-publishes ``cmd_vel`` (Twist), ``pan/command`` (Float64, rad) and ``task_status``.
+publishes ``cmd_vel`` (Twist, or TwistStamped in ``base_frame`` with
+``enable_stamped_cmd_vel``), ``pan/command`` (Float64, rad) and ``task_status``.
+
+A runtime set of the speed and turn-rate limits, the PID gains, the tolerances, the
+potential field's gain and distance, and the observation / capture timing is applied
+from the next control tick on (a gain change restarts the PIDs); the rates, the
+geometry (radii, rig offset) and the inputs are read-only.
 
 ``task_status`` (at ``status_rate_hz`` and on every change, from the first motion-capture
 pose on: its position is the robot's) carries ``ready`` once the
@@ -37,7 +43,7 @@ import math
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -54,41 +60,74 @@ PARAMETERS = {
     "robot_id": ("r1", "this robot's name"),
     "bundle_path": ("", "policy bundle directory"),
     "teammates": ([""], "names of the other robots (their task_status gives their positions)"),
-    "control_rate_hz": (20.0, "control loop rate [Hz]"),
-    "max_speed_mps": (0.20, "forward speed limit [m/s]"),
-    "min_speed_mps": (0.03, "smallest non-zero forward speed [m/s] (Create speed resolution ~28.5 mm/s)"),
-    "max_turn_rate_radps": (1.2, "turn-rate limit [rad/s]"),
-    "min_turn_rate_radps": (0.25, "smallest non-zero turn rate [rad/s] (wheel speed resolution)"),
-    "position_tolerance_m": (0.03, "waypoint reached within this distance [m]"),
-    "heading_kp": (2.0, "heading PID proportional gain [1/s]"),
-    "heading_kd": (0.05, "heading PID derivative gain [-]"),
-    "speed_kp": (1.0, "range PID proportional gain [1/s]"),
-    "robot_radius_m": (0.17, "robot radius for the potential field [m]"),
-    "landmark_radius_m": (0.05, "keep-out radius of a landmark (ball on its stand) [m]"),
-    "repulsion_gain": (0.02, "potential-field gain [m^2]"),
-    "repulsion_distance_m": (0.12, "clearance at which repulsion starts [m]"),
-    "pan_tolerance_rad": (0.0175, "servo pointing accuracy required before a capture [rad] (paper: 1 deg)"),
-    "pan_settle_s": (0.2, "the servo must read on target continuously this long before a capture [s]"),
-    "pan_timeout_s": (4.0, "give up pointing after this long and capture anyway [s]"),
+    "control_rate_hz": (20.0, "control loop rate [Hz]", {"range": (1.0, 200.0)}),
+    "max_speed_mps": (0.20, "forward speed limit [m/s]", {"range": (0.01, 2.0), "dynamic": True}),
+    "min_speed_mps": (0.03, "smallest non-zero forward speed [m/s] (Create speed resolution ~28.5 mm/s)",
+                      {"range": (0.0, 1.0), "dynamic": True}),
+    "max_turn_rate_radps": (1.2, "turn-rate limit [rad/s]", {"range": (0.01, 10.0), "dynamic": True}),
+    "min_turn_rate_radps": (0.25, "smallest non-zero turn rate [rad/s] (wheel speed resolution)",
+                            {"range": (0.0, 5.0), "dynamic": True}),
+    "position_tolerance_m": (0.03, "waypoint reached within this distance [m]",
+                             {"range": (0.001, 1.0), "dynamic": True}),
+    "heading_kp": (2.0, "heading PID proportional gain [1/s]", {"range": (0.0, 100.0), "dynamic": True}),
+    "heading_kd": (0.05, "heading PID derivative gain [-]", {"range": (0.0, 100.0), "dynamic": True}),
+    "speed_kp": (1.0, "range PID proportional gain [1/s]", {"range": (0.0, 100.0), "dynamic": True}),
+    "robot_radius_m": (0.17, "robot radius for the potential field [m]", {"range": (0.01, 2.0)}),
+    "landmark_radius_m": (0.05, "keep-out radius of a landmark (ball on its stand) [m]", {"range": (0.0, 2.0)}),
+    "repulsion_gain": (0.02, "potential-field gain [m^2]", {"range": (0.0, 10.0), "dynamic": True}),
+    "repulsion_distance_m": (0.12, "clearance at which repulsion starts [m]", {"range": (0.0, 5.0), "dynamic": True}),
+    "pan_tolerance_rad": (0.0175, "servo pointing accuracy required before a capture [rad] (paper: 1 deg)",
+                          {"range": (0.0001, 1.0), "dynamic": True}),
+    "pan_settle_s": (0.2, "the servo must read on target continuously this long before a capture [s]",
+                     {"range": (0.0, 10.0)}),
+    "pan_timeout_s": (4.0, "give up pointing after this long and capture anyway [s]",
+                      {"range": (0.0, 120.0), "dynamic": True}),
     "pan_joint": ("pan_joint", "name of the pan joint in joint_states"),
-    "rig_forward_m": (0.0, "rig pan axis offset ahead of the robot centre [m]"),
-    "capture_timeout_s": (5.0, "stereo capture service timeout [s]"),
-    "captures_per_observation": (1, "stereo captures at each observation waypoint"),
-    "observation_wait_s": (1.0, "wait this long for the filter to fuse the target after a capture [s]"),
+    "rig_forward_m": (0.0, "rig pan axis offset ahead of the robot centre [m]", {"range": (-5.0, 5.0)}),
+    "capture_timeout_s": (5.0, "stereo capture service timeout [s]", {"range": (0.1, 120.0), "dynamic": True}),
+    "captures_per_observation": (1, "stereo captures at each observation waypoint",
+                                 {"range": (1, 100), "dynamic": True}),
+    "observation_wait_s": (1.0, "wait this long for the filter to fuse the target after a capture [s]",
+                           {"range": (0.0, 60.0), "dynamic": True}),
     "observation_retries": (3, "retries when the target was not fused: 1st re-points with pan_jitter_rad, "
-                               "2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls)"),
-    "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]"),
-    "sidestep_m": (0.10, "sideways step of the second and third retries [m]"),
-    "status_rate_hz": (5.0, "task_status rate when nothing changes [Hz]"),
-    "path_clearance_m": (0.05, "planned paths keep this much more than robot + landmark radius from every ball [m]"),
-    "via_tolerance_m": (0.06, "an intermediate point of a planned path is passed within this distance [m]"),
-    "distance_step_m": (0.02, "the driven distance is summed in straight pieces at least this long [m]"),
-    "motion_coast_s": (0.3, "motion after the last non-zero cmd_vel still counts as driven distance [s]"),
+                               "2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls)",
+                               {"range": (0, 3), "dynamic": True}),
+    "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]", {"range": (0.0, 1.0), "dynamic": True}),
+    "sidestep_m": (0.10, "sideways step of the second and third retries [m]", {"range": (0.0, 1.0), "dynamic": True}),
+    "status_rate_hz": (5.0, "task_status rate when nothing changes [Hz]", {"range": (0.1, 100.0)}),
+    "path_clearance_m": (0.05, "planned paths keep this much more than robot + landmark radius from every ball [m]",
+                         {"range": (0.0, 2.0), "dynamic": True}),
+    "via_tolerance_m": (0.06, "an intermediate point of a planned path is passed within this distance [m]",
+                        {"range": (0.001, 1.0), "dynamic": True}),
+    "distance_step_m": (0.02, "the driven distance is summed in straight pieces at least this long [m]",
+                        {"range": (0.0001, 1.0)}),
+    "motion_coast_s": (0.3, "motion after the last non-zero cmd_vel still counts as driven distance [s]",
+                       {"range": (0.0, 10.0), "dynamic": True}),
     "max_pose_age_s": (1.0, "control uses the mocap pose predicted to now from the commands sent since its "
-                            "stamp; a pose older than this stops the robot until a fresh one arrives [s]"),
+                            "stamp; a pose older than this stops the robot until a fresh one arrives [s]",
+                            {"range": (0.01, 60.0)}),
     "waypoint_timeout_s": (15.0, "a waypoint not reached in this long (blocked, e.g. by a failed robot) "
-                                 "is given up: observe from where the robot is and go on [s]"),
+                                 "is given up: observe from where the robot is and go on [s]",
+                                 {"range": (0.1, 3600.0), "dynamic": True}),
+    "enable_stamped_cmd_vel": (False, "false: cmd_vel is geometry_msgs/Twist; true: geometry_msgs/TwistStamped "
+                                      "stamped now in base_frame (Nav2's parameter of the same name)"),
+    "base_frame": ("base_link", "frame id of a stamped cmd_vel"),
 }
+
+
+#: Navigator parameters baked into the WaypointController (a runtime set rebuilds it).
+CONTROLLER_PARAMETERS = {"max_speed_mps", "max_turn_rate_radps", "position_tolerance_m", "heading_kp",
+                         "heading_kd", "speed_kp", "repulsion_gain", "repulsion_distance_m"}
+
+
+def controller_params(p):
+    """The :class:`ControllerParams` of the navigator parameters ``p``."""
+    return ControllerParams(
+        max_speed=p["max_speed_mps"], max_turn_rate=p["max_turn_rate_radps"],
+        position_tolerance=p["position_tolerance_m"], heading_kp=p["heading_kp"],
+        heading_kd=p["heading_kd"], speed_kp=p["speed_kp"],
+        robot_radius=p["robot_radius_m"], repulsion_gain=p["repulsion_gain"],
+        repulsion_distance=p["repulsion_distance_m"])
 
 
 def _stamp(t):
@@ -101,7 +140,7 @@ class Navigator(Node):
 
     def __init__(self):
         super().__init__("navigator")
-        self.p = declare_parameters(self, PARAMETERS)
+        self.p = declare_parameters(self, PARAMETERS, apply=self._apply_parameters)
         from planner_core.bundle import load_bundle
         self.bundle = load_bundle(self.p["bundle_path"])
         self.clusters = {int(c.id): c for c in self.bundle.clusters}
@@ -112,12 +151,7 @@ class Navigator(Node):
         self.estimates = dict(self.priors)
         self.landmark_obstacles = np.array([[m[0], m[1], self.p["landmark_radius_m"]]
                                             for m in self.priors.values()]).reshape(-1, 3)
-        self.controller = WaypointController(ControllerParams(
-            max_speed=self.p["max_speed_mps"], max_turn_rate=self.p["max_turn_rate_radps"],
-            position_tolerance=self.p["position_tolerance_m"], heading_kp=self.p["heading_kp"],
-            heading_kd=self.p["heading_kd"], speed_kp=self.p["speed_kp"],
-            robot_radius=self.p["robot_radius_m"], repulsion_gain=self.p["repulsion_gain"],
-            repulsion_distance=self.p["repulsion_distance_m"]))
+        self.controller = WaypointController(controller_params(self.p))
         self.pan_settle = SettleTimer(self.p["pan_settle_s"])
         self.pan_target = 0.0                   # pan goal of the current observation, rad
         self.pose = None                        # last measured pose (x, y, yaw)
@@ -134,7 +168,8 @@ class Navigator(Node):
         # tasks and the control loop share one mutually exclusive group: tasks are handled
         # in arrival order and never while the control loop is using the current one
         control = MutuallyExclusiveCallbackGroup()
-        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", RELIABLE)
+        self.cmd_pub = self.create_publisher(TwistStamped if self.p["enable_stamped_cmd_vel"] else Twist,
+                                             "cmd_vel", RELIABLE)
         self.pan_pub = self.create_publisher(Float64, "pan/command", RELIABLE)
         self.status_pub = self.create_publisher(TaskStatus, "task_status", RELIABLE)
         self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE, callback_group=cb)
@@ -233,7 +268,18 @@ class Navigator(Node):
 
     def _send(self, twist):
         self.predictor.command(self._ros_now(), twist.linear.x, twist.angular.z)
+        if self.p["enable_stamped_cmd_vel"]:
+            msg = TwistStamped()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = self.p["base_frame"]
+            msg.twist = twist
+            twist = msg
         self.cmd_pub.publish(twist)
+
+    def _apply_parameters(self, changes):
+        """Runtime set of dynamic parameters; the controller is rebuilt when one of its own changed."""
+        if set(changes) & CONTROLLER_PARAMETERS:
+            self.controller = WaypointController(controller_params({**self.p, **changes}))  # ValueError refuses
 
     def _ros_now(self):
         return self.get_clock().now().nanoseconds * 1e-9

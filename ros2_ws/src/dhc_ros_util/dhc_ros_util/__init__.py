@@ -28,18 +28,117 @@ IMAGES = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=Reliab
 TEARDOWN_BOUND_S = 8.0
 
 
-def declare_parameters(node, specs):
-    """Declare parameters from ``{name: (default, "description [unit]")}`` and return their values.
+class ParameterError(ValueError):
+    """A node parameter has a value outside its declared range or of the wrong type."""
+
+
+def parameter_spec(entry):
+    """``(default, description, options)`` of one ``PARAMETERS`` entry.
+
+    An entry is ``(default, "description [unit]")`` or ``(default, "description [unit]",
+    {"range": (low, high), "dynamic": True})``. ``range`` (numbers only) bounds the value,
+    inclusive; ``dynamic`` true means a runtime ``ros2 param set`` is applied by the node,
+    otherwise the parameter is read-only after start-up (a set is refused with a reason).
+    """
+    if len(entry) == 2:
+        default, description = entry
+        options = {}
+    else:
+        default, description, options = entry
+    unknown = set(options) - {"range", "dynamic"}
+    if unknown:
+        raise TypeError(f"unknown parameter options {sorted(unknown)}")
+    return default, description, options
+
+
+def parameter_descriptor(name, entry):
+    """The ParameterDescriptor of one ``PARAMETERS`` entry (see :func:`parameter_spec`)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange
+    default, description, options = parameter_spec(entry)
+    dynamic = bool(options.get("dynamic", False))
+    d = ParameterDescriptor(name=name, description=description, read_only=not dynamic)
+    rng = options.get("range")
+    if rng is not None:
+        low, high = rng
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            raise TypeError(f"{name}: a range needs a numeric default, got {default!r}")
+        if isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        if not low <= default <= high:
+            raise ValueError(f"{name}: default {default!r} outside its range [{low}, {high}]")
+        d.additional_constraints = f"range [{low}, {high}]"
+    d.additional_constraints = "; ".join(filter(None, [d.additional_constraints,
+                                                       "runtime set applied" if dynamic else "read-only"]))
+    return d
+
+
+def declare_parameters(node, specs, apply=None):
+    """Declare parameters from a ``PARAMETERS`` table and return their values.
+
+    Each parameter gets a descriptor with its description, its range (``IntegerRange`` /
+    ``FloatingPointRange``) and ``read_only`` unless the table marks it ``dynamic`` (see
+    :func:`parameter_spec`). A runtime set of a dynamic parameter is first checked by rcl
+    (type, range), then passed to ``apply({name: value})``, which re-applies it where the
+    node does not read the returned dict at every use; an exception ``apply`` raises
+    (ValueError, e.g. a driver's HardwareConfigError) refuses the set with its message.
+    Only then is the returned dict updated, so it always holds the values in force.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    specs : dict
+        ``{name: (default, "description [unit]"[, options])}``.
+    apply : callable, optional
+        ``apply(changes)`` with ``changes`` ``{name: new value}`` of dynamic parameters.
 
     Returns
     -------
     dict
-        ``{name: value}`` after overrides from the command line / params file.
+        ``{name: value}`` after overrides from the command line / params file; kept up to
+        date by accepted runtime sets.
+
+    Raises
+    ------
+    ParameterError
+        A start-up value (command line, params file) is out of range or of the wrong type.
     """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     values = {}
-    for name, (default, description) in specs.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description))
+    for name, entry in specs.items():
+        default = parameter_spec(entry)[0]
+        descriptor = parameter_descriptor(name, entry)
+        try:
+            node.declare_parameter(name, default, descriptor)
+        except InvalidParameterValueException as exc:
+            raise ParameterError(f"{node.get_name()}: parameter {name}: {exc} "
+                                 f"({descriptor.additional_constraints}; {descriptor.description})") from None
+        except InvalidParameterTypeException as exc:
+            raise ParameterError(f"{node.get_name()}: parameter {name}: {exc} "
+                                 f"(default {default!r}; {descriptor.description})") from None
         values[name] = node.get_parameter(name).value
+    dynamic = {name for name, entry in specs.items() if parameter_spec(entry)[2].get("dynamic")}
+
+    def _on_set(parameters):
+        from rcl_interfaces.msg import SetParametersResult
+        changes = {p.name: p.value for p in parameters if p.name in specs}
+        refused = sorted(set(changes) - dynamic)
+        if refused:                      # rcl refuses read-only ones first; never reached in practice
+            return SetParametersResult(successful=False, reason=f"read-only parameters: {refused}")
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            if apply is not None:
+                apply(dict(changes))
+        except ValueError as exc:
+            node.get_logger().warning(f"parameter set {changes} refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        values.update(changes)
+        node.get_logger().info(f"parameters set at run time: {changes}")
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(_on_set)
     return values
 
 

@@ -34,12 +34,14 @@ from dhc_visualization.marker_geometry import PathRecorder
 PARAMETERS = {
     "robot_names": ([""], "robots to show; [''] = every robot found on the graph (a published /<robot>/mocap/pose)"),
     "bundle_path": ("", "policy bundle (priors and clusters); '' = estimates, paths and tasks only"),
-    "rate": (2.0, "MarkerArray publication rate [Hz]"),
+    "rate": (2.0, "MarkerArray publication rate [Hz]", {"range": (0.01, 100.0)}),
     "map_frame": ("map", "frame id of every marker"),
-    "n_sigma": (3.0, "covariance ellipsoids at this many standard deviations [-]"),
-    "cluster_padding_m": (0.15, "cluster outline drawn this far outside the landmarks [m]"),
-    "path_min_step_m": (0.01, "path points at least this far apart [m]"),
-    "path_max_points": (2000, "path points kept per robot (older half thinned when full)"),
+    "n_sigma": (3.0, "covariance ellipsoids at this many standard deviations [-]",
+                {"range": (0.1, 10.0), "dynamic": True}),
+    "cluster_padding_m": (0.15, "cluster outline drawn this far outside the landmarks [m]",
+                          {"range": (0.0, 10.0), "dynamic": True}),
+    "path_min_step_m": (0.01, "path points at least this far apart [m]", {"range": (0.0, 10.0)}),
+    "path_max_points": (2000, "path points kept per robot (older half thinned when full)", {"range": (2, 10000000)}),
     "show_truth": (True, "show /fake_world/landmarks (ground truth of fake-hardware runs)"),
 }
 
@@ -57,8 +59,6 @@ class MissionMarkers(Node):
     def __init__(self):
         super().__init__("mission_markers")
         self.p = declare_parameters(self, PARAMETERS)
-        if not (self.p["rate"] > 0 and math.isfinite(self.p["rate"])):
-            raise ValueError(f"rate: must be a positive number of Hz, got {self.p['rate']!r}")
         self.frame = self.p["map_frame"]
         self.landmarks, self.clusters = self._load_bundle(self.p["bundle_path"])
         self.robots = []              # names, in colour order
