@@ -164,8 +164,10 @@ def _check_node(node, spec, run_dir):
         (spec.package, spec.executable, spec.name, spec.namespace)
     exe = INSTALL / spec.package / "lib" / spec.package / spec.executable
     assert exe.is_file() and os.access(exe, os.X_OK), exe
-    (pfile,) = kw["parameters"]
-    pfile = pathlib.Path(pfile)
+    config, pfile = (pathlib.Path(f) for f in kw["parameters"])
+    # first the package's shipped defaults (a params file rcl accepts), then the run's values
+    assert config == INSTALL / spec.package / "share" / spec.package / "config" / f"{spec.executable}.yaml"
+    assert list(yaml.safe_load(config.read_text())) == [f"/**/{spec.executable}"]
     stem = f"{spec.namespace.strip('/') or 'world'}__{spec.name}"
     assert pfile == pathlib.Path(run_dir).resolve() / "params" / f"{stem}.yaml"
     doc = yaml.safe_load(pfile.read_text())
@@ -196,13 +198,13 @@ def test_team_launch_options(team_file, tmp_path, monkeypatch):
     for exe in ("bag_recorder", "mission_markers", "foxglove_bridge"):
         pkg = by_exe[exe].kwargs["package"]
         assert (INSTALL / pkg / "lib" / pkg / exe).is_file()
-    rec = yaml.safe_load(pathlib.Path(by_exe["bag_recorder"].kwargs["parameters"][0]).read_text())
+    rec = yaml.safe_load(pathlib.Path(by_exe["bag_recorder"].kwargs["parameters"][-1]).read_text())
     out = pathlib.Path(rec["/bag_recorder"]["ros__parameters"]["output_dir"])
     assert out.parent == pathlib.Path(".") and out.name.startswith("bag_")     # relative to the run
     assert by_exe["bag_recorder"].kwargs["cwd"] == str(run_dir.resolve())
-    mk = yaml.safe_load(pathlib.Path(by_exe["mission_markers"].kwargs["parameters"][0]).read_text())
+    mk = yaml.safe_load(pathlib.Path(by_exe["mission_markers"].kwargs["parameters"][-1]).read_text())
     assert mk["/mission_markers"]["ros__parameters"]["robot_names"] == ["r1", "r2"]
-    fox = yaml.safe_load(pathlib.Path(by_exe["foxglove_bridge"].kwargs["parameters"][0]).read_text())
+    fox = yaml.safe_load(pathlib.Path(by_exe["foxglove_bridge"].kwargs["parameters"][-1]).read_text())
     assert fox["/foxglove_bridge"]["ros__parameters"]["port"] == 9001
     expected = fox["/foxglove_bridge"]["ros__parameters"]["expected_topics"]
     assert "/mission/markers visualization_msgs/msg/MarkerArray latched" in expected
@@ -278,16 +280,22 @@ def test_launch_params_files_are_named_like_the_launchers(team_file, tmp_path, m
     from dhc_bringup import launcher
     from dhc_bringup.team import NodeSpec
     spec = NodeSpec("dhc_triangulation", "triangulation_kf", "triangulation_kf", "/r1", {"max_range_m": 0.8})
+    started = []
     monkeypatch.setattr(launcher.subprocess, "Popen",
-                        lambda *a, **k: types.SimpleNamespace(pid=1, poll=lambda: None))
+                        lambda cmd, **k: started.append(cmd) or types.SimpleNamespace(pid=1, poll=lambda: None))
     (tmp_path / "a" / "logs").mkdir(parents=True)
     launcher.Supervisor([spec], tmp_path / "a")._spawn(spec, "/bin/true")
+    config = INSTALL / "dhc_triangulation" / "share" / "dhc_triangulation" / "config" / "triangulation_kf.yaml"
+    run_file = (tmp_path / "a" / "params" / "r1__triangulation_kf.yaml").resolve()
+    # the shipped defaults first, then the run's values (later --params-file wins)
+    assert started[0][-4:] == ["--params-file", str(config), "--params-file", str(run_file)]
     for name, mod in _fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, mod)
     spec_mod = importlib.util.spec_from_file_location("dhc_test_robot_launch2", FILES["robot"])
     module = importlib.util.module_from_spec(spec_mod)
     spec_mod.loader.exec_module(module)
     (node,) = module.launch_nodes([spec], tmp_path / "b")
-    written = pathlib.Path(node.kwargs["parameters"][0])
+    assert node.kwargs["parameters"][0] == str(config)
+    written = pathlib.Path(node.kwargs["parameters"][-1])
     assert written.relative_to(tmp_path / "b") == pathlib.Path("params/r1__triangulation_kf.yaml")
     assert written.read_text() == (tmp_path / "a" / "params" / "r1__triangulation_kf.yaml").read_text()

@@ -28,6 +28,9 @@ def fake_executables(tmp_path, monkeypatch):
         p.chmod(p.stat().st_mode | stat.S_IEXEC)
     table = {"crash": crash, "wait": wait, "stubborn": stubborn}
     monkeypatch.setattr(launcher, "executable_path", lambda pkg, exe: table[exe])
+    defaults = tmp_path / "defaults.yaml"
+    defaults.write_text("/**:\n  ros__parameters:\n    x: 0\n")
+    monkeypatch.setattr(launcher.launch_support, "node_config_file", lambda pkg, exe: defaults)
     yield table
     signal.signal(signal.SIGINT, previous)
 

@@ -18,15 +18,53 @@ def params_file_path(run_dir, spec):
     return pathlib.Path(run_dir) / "params" / f"{stem}.yaml"
 
 
-def launch_nodes(specs, run_dir, node_class):
-    """``node_class`` (launch_ros.actions.Node) actions of NodeSpecs, each with the params file
-    our launcher would write for it."""
+class MissingConfigError(FileNotFoundError):
+    """A node package does not ship its ``config/<node>.yaml`` (not built / installed?)."""
+
+
+def node_config_file(package, executable):
+    """The params file a node package ships with its defaults: ``share/<package>/config/<executable>.yaml``.
+
+    Raises
+    ------
+    MissingConfigError
+        If the package is not installed or ships no such file.
+    """
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    try:
+        path = pathlib.Path(get_package_share_directory(package)) / "config" / f"{executable}.yaml"
+    except PackageNotFoundError:
+        raise MissingConfigError(f"package {package!r} not found (is ros2_ws built and sourced?)") from None
+    if not path.is_file():
+        raise MissingConfigError(f"{package} ships no config/{executable}.yaml at {path}")
+    return path
+
+
+def params_files(spec, run_dir):
+    """The ``--params-file`` arguments of one node, in order (later files override earlier ones).
+
+    1. the node package's shipped defaults (:func:`node_config_file`);
+    2. the run's file for this node, ``RUN_DIR/params/<robot>__<node>.yaml``: the team's
+       parameter files, the robot's overrides and the mission's values merged
+       (:func:`dhc_bringup.team.write_params_file`; ``dhc-replay`` reads it).
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
     from .team import write_params_file
+    pfile = write_params_file(spec, params_file_path(run_dir, spec), run_dir=run_dir)
+    return [pathlib.Path(node_config_file(spec.package, spec.executable)), pfile.resolve()]
+
+
+def launch_nodes(specs, run_dir, node_class):
+    """``node_class`` (launch_ros.actions.Node) actions of NodeSpecs, each with the same params
+    files as our launcher gives it (:func:`params_files`)."""
     nodes = []
     for spec in specs:
-        pfile = write_params_file(spec, params_file_path(run_dir, spec), run_dir=run_dir)
+        files = params_files(spec, run_dir)
         nodes.append(node_class(package=spec.package, executable=spec.executable, name=spec.name,
-                                namespace=spec.namespace, parameters=[str(pfile)], output="screen",
+                                namespace=spec.namespace, parameters=[str(f) for f in files], output="screen",
                                 emulate_tty=True, cwd=str(pathlib.Path(run_dir).resolve())))
     return nodes
 

@@ -5,7 +5,9 @@ available from pip, so tests, CI and the demo use this launcher. It reads the sa
 team file (:mod:`dhc_bringup.team`) as the launch files in ``launch/``.
 
 Each node runs as ``<prefix>/lib/<package>/<executable> --ros-args -r __ns:=/<robot>
--r __node:=<name> --params-file <run_dir>/params/<robot>__<name>.yaml``; its output
+-r __node:=<name> --params-file <share>/<package>/config/<name>.yaml --params-file
+<run_dir>/params/<robot>__<name>.yaml`` (the package's shipped defaults, then the team's
+values: :func:`dhc_bringup.launch_support.params_files`); its output
 goes to ``<run_dir>/logs/<robot>__<name>.log``. A node that exits while the team is
 running is reported (log line and :attr:`Supervisor.deaths`); on Ctrl-C (SIGINT) or
 SIGTERM every node gets SIGINT, then SIGTERM, then SIGKILL after the grace periods.
@@ -21,7 +23,7 @@ import sys
 import time
 
 from . import team as team_mod
-from .launch_support import params_file_path
+from . import launch_support
 
 logger = logging.getLogger("dhc_launch")
 
@@ -81,6 +83,11 @@ class Supervisor:
     def start(self):
         """Start every node (in order); raises LaunchError before starting any if one is missing."""
         paths = [executable_path(s.package, s.executable) for s in self.specs]
+        for s in self.specs:              # every node's shipped defaults, before starting any
+            try:
+                launch_support.node_config_file(s.package, s.executable)
+            except launch_support.MissingConfigError as exc:
+                raise LaunchError(str(exc)) from None
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         for spec, exe in zip(self.specs, paths):
             self.nodes.append(self._spawn(spec, exe))
@@ -88,10 +95,11 @@ class Supervisor:
 
     def _spawn(self, spec, exe):
         # paths inside the run are written relative to it, and the node runs in it
-        pfile = team_mod.write_params_file(spec, params_file_path(self.run_dir, spec), run_dir=self.run_dir)
-        log_path = self.run_dir / "logs" / f"{pfile.stem}.log"
-        cmd = [str(exe), "--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.name}",
-               "--params-file", str(pfile.resolve())]
+        files = launch_support.params_files(spec, self.run_dir)
+        log_path = self.run_dir / "logs" / f"{files[-1].stem}.log"
+        cmd = [str(exe), "--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.name}"]
+        for f in files:
+            cmd += ["--params-file", str(f)]
         log = open(log_path, "ab")
         try:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

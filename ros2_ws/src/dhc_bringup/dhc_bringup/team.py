@@ -273,14 +273,35 @@ def _foxglove_key(value):
 
 
 def _load_parameter_file(path, field):
-    """Parameter files map node names to {param: value} (no ros__parameters nesting)."""
+    """A team parameter file as ``{node name: {param: value}}``.
+
+    Two layouts are accepted: a ROS 2 params file (``/**/<node>:`` or ``<node>:``, then
+    ``ros__parameters:``, as the shipped ``robot.yaml``; it can then also be given to
+    ``--params-file`` directly), or the older plain ``<node>: {param: value}`` mapping.
+    A key naming one namespace (``/r1/navigator``) belongs in a robot's ``parameters``
+    in the team file and is refused here, as is a bare ``/**`` (every node).
+    """
     try:
         doc = yaml.safe_load(pathlib.Path(path).read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise TeamFileError(field, f"cannot read parameter file {path}: {exc}") from None
     if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
         raise TeamFileError(field, f"{path}: must map node names to parameter mappings")
-    return doc
+    out = {}
+    for key, value in doc.items():
+        key = str(key)
+        node = key[len("/**/"):] if key.startswith("/**/") else key.lstrip("/")
+        if not _NAME_RE.match(node):
+            raise TeamFileError(f"{field}.{key}", f"{path}: expected a node name, '/**/<node>' or "
+                                                  f"'<node>' (shared by every robot)")
+        if "ros__parameters" in value:
+            extra = sorted(set(value) - {"ros__parameters"})
+            if extra or not isinstance(value["ros__parameters"], dict):
+                raise TeamFileError(f"{field}.{key}", f"{path}: only a 'ros__parameters' mapping may follow "
+                                                      f"the node name, got {extra or value['ros__parameters']!r}")
+            value = value["ros__parameters"]
+        out.setdefault(node, {}).update(value)
+    return out
 
 
 def node_specs(team, bundle_path, run_dir, extra=None):

@@ -7,8 +7,10 @@
 
 The nodes, their names, namespaces and parameters come from the SAME team file and
 parameter files as ``dhc_launch`` / ``dhc-mission`` (``dhc_bringup.team.node_specs``);
-each node gets the ``--params-file`` the launcher would write
-(``RUN_DIR/params/<robot>__<node>.yaml``, which ``dhc-replay`` reads). Hardware
+each node gets the same ``--params-file`` arguments as under the launcher: its
+package's shipped defaults (``share/<package>/config/<node>.yaml``), then the file the
+launcher writes with the team's values (``RUN_DIR/params/<robot>__<node>.yaml``, which
+``dhc-replay`` reads). Hardware
 arguments (ports, servo id / baud, camera backend, GenTL producer, serials,
 calibration, bias file) override the team's parameters on real hardware and are
 ignored in fake-hardware mode, where the ports are the fake world's pty links.

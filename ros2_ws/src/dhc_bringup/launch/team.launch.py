@@ -5,8 +5,10 @@
 
 Starts exactly what ``dhc_launch --team TEAM --run-dir RUN_DIR`` starts (the fake world
 first when the team uses fake hardware, then every robot's nodes), from the same team
-file and parameter files (``dhc_bringup.team.node_specs``), each node with the
-``--params-file`` the launcher writes (``RUN_DIR/params/<robot>__<node>.yaml``).
+file and parameter files (``dhc_bringup.team.node_specs``), each node with the same
+``--params-file`` arguments as under the launcher: its package's shipped defaults
+(``share/<package>/config/<node>.yaml``), then the team's values
+(``RUN_DIR/params/<robot>__<node>.yaml``).
 Optionally the bag recorder (``record``), the RViz/Foxglove markers (``visualize``) and
 the Foxglove WebSocket bridge (``foxglove``, needs the foxglove-sdk pip package).
 """
