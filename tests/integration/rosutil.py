@@ -73,3 +73,34 @@ def publish_rig_state(node, pose_pub, joint_pub, x, y, pan=0.0, joint_name="pan_
     j.name, j.position = [joint_name], [pan]
     joint_pub.publish(j)
     return now
+
+
+def set_parameter(node, target, name, value, timeout_s=10.0):
+    """Set ``name`` to ``value`` on node ``target`` (fully qualified, e.g. ``/r1/create_driver``)
+    through its rcl_interfaces/SetParameters service; returns the SetParametersResult."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    client = node.create_client(SetParameters, f"{target}/set_parameters")
+    try:
+        assert spin_until(node, client.service_is_ready, timeout_s), f"{target}/set_parameters not available"
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        assert spin_until(node, future.done, timeout_s), f"{target}/set_parameters did not answer"
+        (result,) = future.result().results
+        return result
+    finally:
+        node.destroy_client(client)
+
+
+def get_parameter(node, target, name, timeout_s=10.0):
+    """The value of ``name`` on node ``target`` through its rcl_interfaces/GetParameters service."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+    client = node.create_client(GetParameters, f"{target}/get_parameters")
+    try:
+        assert spin_until(node, client.service_is_ready, timeout_s), f"{target}/get_parameters not available"
+        future = client.call_async(GetParameters.Request(names=[name]))
+        assert spin_until(node, future.done, timeout_s), f"{target}/get_parameters did not answer"
+        (value,) = future.result().values
+        return parameter_value_to_python(value)
+    finally:
+        node.destroy_client(client)

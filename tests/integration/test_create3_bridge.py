@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from rosutil import spin_until
+from rosutil import get_parameter, set_parameter, spin_until
 
 
 @pytest.fixture
@@ -182,3 +182,68 @@ def test_stamped_commands_drive_the_robot_on_cmd_vel_stamped(ros, start_node, tm
     assert odom[-1].twist.twist.linear.x > 0.1, bridge.log()
     assert stamped[-1].header.frame_id == "base_link" and stamped[-1].twist.linear.x == pytest.approx(0.2)
     assert ros.count_publishers("/r1/create3/cmd_vel") == 0
+
+
+def test_runtime_parameter_sets_are_applied_or_refused_with_a_reason(create3_setup, ros):
+    """ros2 param set, through the node's rcl_interfaces/SetParameters service: a speed limit is
+    re-applied to the running bridge (the robot's commands are clamped to it from then on);
+    a read-only, an out-of-range and a wrongly typed value are refused with a reason."""
+    robot, bridge, state, drive, inject = create3_setup
+    result = set_parameter(ros, "/r1/create3_bridge", "max_speed_mps", 0.1)
+    assert result.successful, result.reason
+    n = len(state["robot_cmd"])
+    drive(0.25, 0.0, 0.6)
+    sent = [m.linear.x for _, m in state["robot_cmd"][n:] if m.linear.x != 0.0]
+    assert sent and max(sent) == pytest.approx(0.1)                 # the new limit clamps
+    refused = {
+        "max_speed_mps": (0.5, "out of range"),                       # range [0.01, 0.306]
+        "robot_qos_depth": (7, "read-only"),
+        "deadman_timeout_s": (1, "Wrong parameter type"),             # an integer for a double
+    }
+    for name, (value, reason) in refused.items():
+        result = set_parameter(ros, "/r1/create3_bridge", name, value)
+        assert not result.successful and reason in result.reason, (name, result.reason)
+    assert get_parameter(ros, "/r1/create3_bridge", "max_speed_mps") == 0.1
+    assert get_parameter(ros, "/r1/create3_bridge", "robot_qos_depth") == 5
+    n = len(state["robot_cmd"])
+    drive(0.25, 0.0, 0.6)
+    sent = [m.linear.x for _, m in state["robot_cmd"][n:] if m.linear.x != 0.0]
+    assert sent and max(sent) == pytest.approx(0.1)                 # the refused 0.5 changed nothing
+    assert bridge.alive()
+
+
+def test_out_of_range_start_up_value_is_refused_clearly(ros, start_node, tmp_path):
+    bridge = start_node("dhc_create3_bridge", "create3_bridge", "/r1", {"max_speed_mps": 0.5}, tmp_path)
+    deadline = time.monotonic() + 60.0
+    while bridge.alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not bridge.alive() and bridge.proc.returncode == 1
+    log = bridge.log()
+    assert "ParameterError" in log and "max_speed_mps" in log and "range [0.01, 0.306]" in log, log
+
+
+def test_stamped_cmd_vel_drives_the_robot_and_the_deadman_still_stops_it(ros, start_node, tmp_path):
+    """enable_stamped_cmd_vel: the bridge takes geometry_msgs/TwistStamped on cmd_vel (as Nav2 on
+    Jazzy sends); when the stamped commands stop, the deadman sends the robot a zero."""
+    from geometry_msgs.msg import Twist, TwistStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    start_node("dhc_fake_world", "fake_create3", "/r1", {}, tmp_path)
+    bridge = start_node("dhc_create3_bridge", "create3_bridge", "/r1", {"enable_stamped_cmd_vel": True}, tmp_path)
+    best_effort = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+    cmds = []
+    ros.create_subscription(Twist, "/r1/create3/cmd_vel", lambda m: cmds.append((time.monotonic(), m)), best_effort)
+    pub = ros.create_publisher(TwistStamped, "/r1/cmd_vel", 10)
+    assert spin_until(ros, lambda: pub.get_subscription_count() > 0, 30), bridge.log()
+    types = {i.topic_type for i in ros.get_subscriptions_info_by_topic("/r1/cmd_vel")}
+    assert types == {"geometry_msgs/msg/TwistStamped"}
+    end = time.monotonic() + 30.0                                   # stop confirmation, then driving
+    while time.monotonic() < end and not (cmds and cmds[-1][1].linear.x == pytest.approx(0.2)):
+        t = TwistStamped()
+        t.header.stamp = ros.get_clock().now().to_msg()
+        t.header.frame_id = "base_link"
+        t.twist.linear.x = 0.2
+        pub.publish(t)
+        spin_until(ros, lambda: False, 0.05)
+    assert cmds and cmds[-1][1].linear.x == pytest.approx(0.2), bridge.log()
+    silent = time.monotonic()
+    assert spin_until(ros, lambda: any(t > silent and m.linear.x == 0.0 for t, m in cmds), 10), bridge.log()
