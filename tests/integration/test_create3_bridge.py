@@ -184,6 +184,18 @@ def test_stamped_commands_drive_the_robot_on_cmd_vel_stamped(ros, start_node, tm
     assert ros.count_publishers("/r1/create3/cmd_vel") == 0
 
 
+def moving_commands_while_driving(state, drive, v, bound_s=10.0):
+    """Drive at ``v`` until the bridge sent the robot non-zero commands (at most ``bound_s``); their speeds."""
+    n = len(state["robot_cmd"])
+    deadline = time.monotonic() + bound_s
+    while time.monotonic() < deadline:
+        drive(v, 0.0, 0.2)
+        sent = [m.linear.x for _, m in state["robot_cmd"][n:] if m.linear.x != 0.0]
+        if len(sent) >= 3:
+            return sent
+    return sent
+
+
 def test_runtime_parameter_sets_are_applied_or_refused_with_a_reason(create3_setup, ros):
     """ros2 param set, through the node's rcl_interfaces/SetParameters service: a speed limit is
     re-applied to the running bridge (the robot's commands are clamped to it from then on);
@@ -191,9 +203,7 @@ def test_runtime_parameter_sets_are_applied_or_refused_with_a_reason(create3_set
     robot, bridge, state, drive, inject = create3_setup
     result = set_parameter(ros, "/r1/create3_bridge", "max_speed_mps", 0.1)
     assert result.successful, result.reason
-    n = len(state["robot_cmd"])
-    drive(0.25, 0.0, 0.6)
-    sent = [m.linear.x for _, m in state["robot_cmd"][n:] if m.linear.x != 0.0]
+    sent = moving_commands_while_driving(state, drive, 0.25)
     assert sent and max(sent) == pytest.approx(0.1)                 # the new limit clamps
     refused = {
         "max_speed_mps": (0.5, "out of range"),                       # range [0.01, 0.306]
@@ -205,9 +215,7 @@ def test_runtime_parameter_sets_are_applied_or_refused_with_a_reason(create3_set
         assert not result.successful and reason in result.reason, (name, result.reason)
     assert get_parameter(ros, "/r1/create3_bridge", "max_speed_mps") == 0.1
     assert get_parameter(ros, "/r1/create3_bridge", "robot_qos_depth") == 5
-    n = len(state["robot_cmd"])
-    drive(0.25, 0.0, 0.6)
-    sent = [m.linear.x for _, m in state["robot_cmd"][n:] if m.linear.x != 0.0]
+    sent = moving_commands_while_driving(state, drive, 0.25)
     assert sent and max(sent) == pytest.approx(0.1)                 # the refused 0.5 changed nothing
     assert bridge.alive()
 

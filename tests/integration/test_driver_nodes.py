@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from rosutil import NodeProcess, spin_until
+from rosutil import NodeProcess, get_parameter, set_parameter, spin_until
 
 
 @pytest.fixture
@@ -63,6 +63,58 @@ def test_deadman_stops_the_wheels_when_cmd_vel_goes_silent(create_setup):
         time.sleep(0.02)
     assert sim.requested_wheel_speeds_mm_s() == (0, 0)
 
+
+
+def test_runtime_speed_limit_is_re_applied_and_read_only_sets_are_refused(create_setup, ros):
+    """A speed-limit set through SetParameters reaches the running driver (the simulated
+    Create's requested wheel speeds follow it); the port is read-only."""
+    sim, proc, state, drive = create_setup
+    result = set_parameter(ros, "/r1/create_driver", "max_speed_mps", 0.1)
+    assert result.successful, result.reason
+    seen = set()
+    deadline = time.monotonic() + 10.0          # drive until commanded (a loaded machine may trip the deadman)
+    while (100, 100) not in seen and time.monotonic() < deadline:
+        drive(5.0, 0.0, 0.1)
+        seen.add(sim.requested_wheel_speeds_mm_s())
+    assert (100, 100) in seen and seen <= {(0, 0), (100, 100)}, seen   # was 300 (max_speed_mps 0.3)
+    result = set_parameter(ros, "/r1/create_driver", "port", "/dev/null")
+    assert not result.successful and "read-only" in result.reason
+    result = set_parameter(ros, "/r1/create_driver", "max_wheel_speed_mm_s", 501)
+    assert not result.successful and "out of range" in result.reason
+    assert get_parameter(ros, "/r1/create_driver", "max_speed_mps") == 0.1
+    assert proc.alive()
+
+
+def test_stamped_cmd_vel_drives_and_the_deadman_still_stops(ros, tmp_path):
+    """enable_stamped_cmd_vel: TwistStamped on cmd_vel drives the Create; silence stops it."""
+    from dhc_hardware.create.simulator import CreateSimulator
+    from dhc_interfaces.msg import CreateHazards
+    from geometry_msgs.msg import TwistStamped
+    sim = CreateSimulator(link_path=str(tmp_path / "create"), seed=3)
+    sim.start()
+    proc = NodeProcess("dhc_create_driver", "create_driver", "/r1",
+                       {"port": str(tmp_path / "create"), "enable_stamped_cmd_vel": True}, tmp_path)
+    try:
+        hazards = []
+        ros.create_subscription(CreateHazards, "/r1/hazards", hazards.append, 10)
+        pub = ros.create_publisher(TwistStamped, "/r1/cmd_vel", 10)
+        assert spin_until(ros, lambda: hazards and hazards[-1].oi_mode == 2 and pub.get_subscription_count(), 20), \
+            proc.log()
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and sim.requested_wheel_speeds_mm_s() != (200, 200):
+            t = TwistStamped()
+            t.header.stamp = ros.get_clock().now().to_msg()
+            t.twist.linear.x = 0.2
+            pub.publish(t)
+            spin_until(ros, lambda: False, 0.05)
+        assert sim.requested_wheel_speeds_mm_s() == (200, 200), proc.log()
+        deadline = time.monotonic() + 10.0
+        while sim.requested_wheel_speeds_mm_s() != (0, 0) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert sim.requested_wheel_speeds_mm_s() == (0, 0)
+    finally:
+        proc.stop()
+        sim.stop()
 
 def test_wheel_drop_stops_robot_and_is_reported(create_setup, ros):
     sim, proc, state, drive = create_setup
