@@ -23,15 +23,19 @@ def lab_bundle(tmp_path_factory):
 class KinematicRobot:
     """Unicycle integrating the navigator's cmd_vel; publishes mocap/pose (PoseStamped)."""
 
-    def __init__(self, node, x, y, yaw):
-        from geometry_msgs.msg import PoseStamped, Twist
+    def __init__(self, node, x, y, yaw, stamped=False):
+        from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
         self.node, self.x, self.y, self.yaw = node, x, y, yaw
         self.v = self.w = 0.0
+        self.frames = set()                     # frame ids of stamped commands
         self.pub = node.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
-        node.create_subscription(Twist, "/r1/cmd_vel", self._on_cmd, 10)
+        node.create_subscription(TwistStamped if stamped else Twist, "/r1/cmd_vel", self._on_cmd, 10)
         self._msg_type = PoseStamped
 
     def _on_cmd(self, msg):
+        if hasattr(msg, "header"):
+            self.frames.add(msg.header.frame_id)
+            msg = msg.twist
         self.v, self.w = msg.linear.x, msg.angular.z
 
     def step(self, dt):
@@ -46,19 +50,23 @@ class KinematicRobot:
         self.pub.publish(m)
 
 
-def run_transit(tmp_path, bundle, start, target, mate):
+def run_transit(tmp_path, bundle, start, target, mate, stamped=False, robot_out=None):
     """Drive a transit task to ``target`` with teammate r2 parked at ``mate``; returns
-    (finished, final (x, y), seconds until finished, navigator log)."""
+    (finished, final (x, y), seconds until finished, navigator log). ``stamped``: the
+    navigator publishes (and the robot takes) TwistStamped; ``robot_out`` (a list) gets the robot."""
     import rclpy
     from dhc_interfaces.msg import NavigationTask, TaskStatus
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    params = dict(bundle_path=str(bundle), robot_id="r1", teammates="[r2]", waypoint_timeout_s=TIMEOUT_S)
+    params = dict(bundle_path=str(bundle), robot_id="r1", teammates="[r2]", waypoint_timeout_s=TIMEOUT_S,
+                  enable_stamped_cmd_vel=stamped)
     proc = NodeProcess("dhc_navigation", "navigator", "/r1", params, tmp_path)
     rclpy.init()
     node = rclpy.create_node("navigator_test")
     try:
-        robot = KinematicRobot(node, *start)
+        robot = KinematicRobot(node, *start, stamped=stamped)
+        if robot_out is not None:
+            robot_out.append(robot)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         task_pub = node.create_publisher(NavigationTask, "/r1/auction/task", latched)
@@ -100,6 +108,18 @@ def test_transit_target_reached(ros_domain, tmp_path, lab_bundle):
     assert finished, log
     assert math.dist((x, y), target) <= 0.03 + 0.01, (x, y)     # position_tolerance_m + one step
     assert "held by" not in log
+
+
+def test_transit_target_reached_with_stamped_cmd_vel(ros_domain, tmp_path, lab_bundle):
+    """enable_stamped_cmd_vel: the navigator publishes TwistStamped (frame base_link) and a
+    robot that takes only TwistStamped gets there."""
+    start, target = (0.3, 0.3, 0.0), (0.9, 0.45)
+    robots = []
+    finished, (x, y), _, log = run_transit(tmp_path, lab_bundle, start, target, mate=(2.5, 2.5), stamped=True,
+                                           robot_out=robots)
+    assert finished, log
+    assert math.dist((x, y), target) <= 0.03 + 0.01, (x, y)
+    assert robots[0].frames == {"base_link"}
 
 
 def test_transit_target_held_by_a_stopped_teammate_is_given_up(ros_domain, tmp_path, lab_bundle):
