@@ -209,3 +209,14 @@ def test_bridge_logic_drives_the_fake_robot_and_stops_it_on_a_cliff():
         base.set_velocity(0.25, 0.0)                          # the navigator keeps asking
         base.tick()
     assert robot.pose()[0] == pytest.approx(x0, abs=1e-9)    # motors cut at once
+
+
+def test_reconfigure_changes_the_limits_at_run_time_and_validates_them():
+    base, clock, sent = ready(max_speed_mps=0.3)
+    base.reconfigure(max_speed_mps=0.1, deadman_timeout_s=0.5)
+    assert base.set_velocity(5.0, 0.0).clamped and sent[-1] == (pytest.approx(0.1), pytest.approx(0.0))
+    for bad in ({"max_speed_mps": 0.5}, {"deadman_timeout_s": 0.0}, {"auto_resume_safe": 1},
+                {"max_speed_mps": 0.2, "wheel_base_m": 0.3}):
+        with pytest.raises(HardwareConfigError):
+            base.reconfigure(**bad)
+    assert base.max_speed_mps == 0.1 and base.deadman_timeout_s == 0.5    # nothing of a refused set applied

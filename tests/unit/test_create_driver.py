@@ -626,3 +626,16 @@ def test_create1_slow_turn_heading_survives_the_angle_truncation(speed_model):
             sim.stop()
     assert errors[0.0] > math.radians(70)        # the libcreate way: the turn is lost
     assert errors[1.0] < math.radians(2.0), math.degrees(errors[1.0])
+
+
+def test_reconfigure_changes_the_limits_of_the_running_driver(rig):
+    sim, drv = rig
+    drv.reconfigure(max_speed_mps=0.1)
+    res = drv.set_velocity(2.0, 0.0)
+    assert res.clamped and (res.left_mm_s, res.right_mm_s) == (100, 100)
+    assert wait_for(lambda: sim.requested_wheel_speeds_mm_s() == (100, 100), 0.5)
+    for bad in ({"max_wheel_speed_mm_s": 501}, {"max_speed_mps": -1.0}, {"baud": 57600}):
+        with pytest.raises(HardwareConfigError):
+            drv.reconfigure(**bad)
+    assert drv.config.max_speed_mps == 0.1 and drv.config.baud == 115200
+    drv.set_velocity(0.0, 0.0)
