@@ -22,7 +22,7 @@
     step_length_m: 0.05
     # a claim whose owner was not heard for this long becomes free again [s] (range [0.1, 3600.0]; read-only)
     release_timeout_s: 15.0
-    # rounds a robot holds its claim at the entry point before it starts sensing (range [0, 1000]; read-only)
+    # rounds a robot holds its claim at the entry point before it starts sensing (range [1, 1000]; read-only)
     start_rounds: 2
     # distance at which an entry point / the depot counts as reached, unless the navigator reports the task finished first [m] (range [0.001, 10.0]; read-only)
     arrival_tolerance_m: 0.06

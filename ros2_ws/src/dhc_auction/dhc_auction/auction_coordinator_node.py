@@ -55,7 +55,7 @@ PARAMETERS = {
     "release_timeout_s": (15.0, "a claim whose owner was not heard for this long becomes free again [s]",
                           {"range": (0.1, 3600.0)}),
     "start_rounds": (2, "rounds a robot holds its claim at the entry point before it starts sensing",
-                     {"range": (0, 1000)}),
+                     {"range": (1, 1000)}),
     "arrival_tolerance_m": (0.06, "distance at which an entry point / the depot counts as reached, "
                             "unless the navigator reports the task finished first [m]", {"range": (0.001, 10.0)}),
     "comm_period_s": (0.5, "communication round period [s]", {"range": (0.01, 60.0)}),
