@@ -116,3 +116,39 @@ def test_unreadable_yaml(tmp_path):
     p.write_text("robots: [unclosed")
     with pytest.raises(team_mod.TeamFileError, match="invalid YAML"):
         team_mod.load_team(p)
+
+
+@pytest.mark.parametrize("layout", ["ros2", "plain"])
+def test_team_parameter_files_in_ros2_params_layout_or_plain(tmp_path, layout):
+    values = {"navigator": {"max_speed_mps": 0.2}, "fake_world": {"seed": 7}}
+    doc = ({f"/**/{k}": {"ros__parameters": v} for k, v in values.items()} if layout == "ros2" else values)
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(doc))
+    team = team_mod.load_team(write(tmp_path, dict(BASE, parameters=["robot.yaml"])))
+    specs = team_mod.node_specs(team, tmp_path / "bundle", tmp_path / "run")
+    assert specs[0].parameters["seed"] == 7
+    assert [s.parameters["max_speed_mps"] for s in specs if s.executable == "navigator"] == [0.2, 0.1]
+
+
+@pytest.mark.parametrize("doc,field", [
+    ({"/r1/navigator": {"ros__parameters": {"max_speed_mps": 0.2}}}, "parameters[0]./r1/navigator"),
+    ({"/**": {"ros__parameters": {"use_sim_time": True}}}, "parameters[0]./**"),
+    ({"/**/navigator": {"ros__parameters": {"a": 1}, "b": 2}}, "parameters[0]./**/navigator"),
+])
+def test_team_parameter_file_keys_that_are_not_one_node_are_refused(tmp_path, doc, field):
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(team_mod.TeamFileError) as err:
+        team_mod.load_team(write(tmp_path, dict(BASE, parameters=["robot.yaml"])))
+    assert err.value.field == field
+
+
+def test_navigator_and_base_must_agree_on_stamped_cmd_vel(tmp_path):
+    r1 = dict(BASE["robots"][0], parameters={"navigator": {"enable_stamped_cmd_vel": True}})
+    team = team_mod.load_team(write(tmp_path, dict(BASE, robots=[r1, BASE["robots"][1]])))
+    with pytest.raises(team_mod.TeamFileError, match="enable_stamped_cmd_vel differs between create_driver "
+                                                     r"\(False\) and navigator \(True\)"):
+        team_mod.node_specs(team, tmp_path / "bundle", tmp_path / "run")
+    r1["parameters"]["create_driver"] = {"enable_stamped_cmd_vel": True}
+    team = team_mod.load_team(write(tmp_path, dict(BASE, robots=[r1, BASE["robots"][1]])))
+    specs = team_mod.node_specs(team, tmp_path / "bundle", tmp_path / "run")
+    assert {s.executable for s in specs if s.namespace == "/r1" and s.parameters.get("enable_stamped_cmd_vel")} \
+        == {"navigator", "create_driver"}

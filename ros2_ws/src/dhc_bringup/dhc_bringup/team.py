@@ -369,6 +369,7 @@ def node_specs(team, bundle_path, run_dir, extra=None):
             if exe == LIFECYCLE_MANAGER[1]:
                 params.setdefault("node_names", list(managed))
             specs.append(NodeSpec(package, exe, exe, f"/{robot.name}", params))
+        _check_cmd_vel_types(robot, specs[-len(robot_nodes):])
     if team.foxglove is not None:
         from dhc_visualization.launch_spec import bridge_parameters
         specs.append(NodeSpec("dhc_visualization", "mission_markers", "mission_markers", "/",
@@ -376,6 +377,18 @@ def node_specs(team, bundle_path, run_dir, extra=None):
         specs.append(NodeSpec("dhc_visualization", "foxglove_bridge", "foxglove_bridge", "/",
                               bridge_parameters(names, team.use_fake_hardware, **team.foxglove)))
     return specs
+
+
+def _check_cmd_vel_types(robot, specs):
+    """The navigator and the base driver must agree on ``enable_stamped_cmd_vel`` (Twist or
+    TwistStamped on ``cmd_vel``): topics of different types never connect, silently."""
+    stamped = {s.executable: bool(s.parameters.get("enable_stamped_cmd_vel", False)) for s in specs
+               if s.executable in ("navigator", robot.base_node[1])}
+    if len(set(stamped.values())) > 1:
+        pairs = " and ".join(f"{k} ({v})" for k, v in sorted(stamped.items()))
+        raise TeamFileError(f"robot {robot.name}.parameters",
+                            f"enable_stamped_cmd_vel differs between {pairs}: cmd_vel would carry two "
+                            "types and the robot would never move")
 
 
 def _mission_parameters(team, robot, exe, bundle_path, run_dir, names):
