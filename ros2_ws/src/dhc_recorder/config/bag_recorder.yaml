@@ -18,7 +18,7 @@
     max_queue: 2000
     # history depth of each recording subscription [messages] (range [1, 100000]; read-only)
     subscription_depth: 100
-    # how often the ROS graph is polled for new topics [s] (range [0.01, 60.0]; read-only)
+    # how often the ROS graph is polled for new topics [s] (range [0.01, 3600.0]; read-only)
     discovery_period_s: 0.5
     # write buffered messages to disk at least this often [s]; 0 = only at close (range [0.0, 3600.0]; read-only)
     flush_period_s: 1.0

@@ -42,7 +42,7 @@ PARAMETERS = {
     "max_queue": (2000, "messages waiting to be written before new ones are dropped [messages]",
                   {"range": (1, 10000000)}),
     "subscription_depth": (100, "history depth of each recording subscription [messages]", {"range": (1, 100000)}),
-    "discovery_period_s": (0.5, "how often the ROS graph is polled for new topics [s]", {"range": (0.01, 60.0)}),
+    "discovery_period_s": (0.5, "how often the ROS graph is polled for new topics [s]", {"range": (0.01, 3600.0)}),
     "flush_period_s": (1.0, "write buffered messages to disk at least this often [s]; 0 = only at close",
                        {"range": (0.0, 3600.0)}),
     "expected_topics": ([""], "'TOPIC TYPE [latched]' entries subscribed at start, before any publisher "

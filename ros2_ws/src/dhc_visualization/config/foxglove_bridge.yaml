@@ -12,7 +12,7 @@
     topics: ['']
     # regular expressions (re.search on the topic name); matching topics are skipped (read-only)
     exclude: ['']
-    # how often the ROS graph is polled for new topics [s] (range [0.01, 60.0]; read-only)
+    # how often the ROS graph is polled for new topics [s] (range [0.01, 3600.0]; read-only)
     discovery_period_s: 1.0
     # history depth of each forwarding subscription [messages] (range [1, 100000]; read-only)
     subscription_depth: 10

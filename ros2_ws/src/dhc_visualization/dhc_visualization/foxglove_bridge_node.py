@@ -39,7 +39,7 @@ PARAMETERS = {
     "port": (8765, "WebSocket port; 0 = any free port (logged)", {"range": (0, 65535)}),
     "topics": ([""], "fully qualified topics to forward; [''] = every topic"),
     "exclude": ([""], "regular expressions (re.search on the topic name); matching topics are skipped"),
-    "discovery_period_s": (1.0, "how often the ROS graph is polled for new topics [s]", {"range": (0.01, 60.0)}),
+    "discovery_period_s": (1.0, "how often the ROS graph is polled for new topics [s]", {"range": (0.01, 3600.0)}),
     "subscription_depth": (10, "history depth of each forwarding subscription [messages]", {"range": (1, 100000)}),
     "expected_topics": ([""], "'TOPIC TYPE [latched]' entries advertised and subscribed at start, before any "
                               "client or publisher; [''] = none"),
