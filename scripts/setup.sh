@@ -68,14 +68,18 @@ fi
 src_hash="$(cd ros2_ws/src && find . -type f -not -name '*.pyc' -not -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)-sysros$use_system_ros"
 if [ "$(cat .venv/.dhc-colcon-stamp 2>/dev/null)" != "$src_hash" ] || [ ! -f ros2_ws/install/setup.sh ]; then
   log "colcon build of ros2_ws"
-  # A released irobot_create_msgs in the underlay (full ROS install) wins over our subset
-  # of it (ros2_ws/src/irobot_create_msgs/README.md): do not build ours over it.
+  # A released irobot_create_msgs or tf2_msgs in the underlay (full ROS install) wins over
+  # our subset of it (ros2_ws/src/<pkg>/README.md): do not build ours over it.
+  skipped=()
+  for pkg in irobot_create_msgs tf2_msgs; do
+    if prefix="$(scripts/underlay_package_prefix.sh "$pkg")"; then
+      log "using the released $pkg in $prefix (ours is skipped)"
+      skipped+=("$pkg")
+      rm -rf "ros2_ws/install/$pkg" "ros2_ws/build/$pkg"   # an earlier build of ours
+    fi
+  done
   skip=()
-  if prefix="$(scripts/underlay_package_prefix.sh irobot_create_msgs)"; then
-    log "using the released irobot_create_msgs in $prefix (ours is skipped)"
-    skip=(--packages-skip irobot_create_msgs)
-    rm -rf ros2_ws/install/irobot_create_msgs ros2_ws/build/irobot_create_msgs   # an earlier build of ours
-  fi
+  [ "${#skipped[@]}" = 0 ] || skip=(--packages-skip "${skipped[@]}")
   (cd ros2_ws && colcon --log-base log build "${skip[@]}" \
       --cmake-args -DBUILD_TESTING=OFF >build.log 2>&1) \
     || { tail -n 60 ros2_ws/build.log >&2; echo "error: colcon build failed (full log: ros2_ws/build.log)" >&2; exit 1; }

@@ -53,4 +53,5 @@ def test_setup_skips_our_subset_where_the_underlay_has_the_released_package(repo
     assert run(f"{ours}:{tmp_path / 'nothing'}").returncode == 1          # only our own copy: build it
     assert run("").returncode == 1
     setup = (repo_root / "scripts" / "setup.sh").read_text()
-    assert "underlay_package_prefix.sh irobot_create_msgs" in setup and "--packages-skip irobot_create_msgs" in setup
+    assert "for pkg in irobot_create_msgs tf2_msgs; do" in setup
+    assert 'underlay_package_prefix.sh "$pkg"' in setup and '--packages-skip "${skipped[@]}"' in setup

@@ -1,0 +1,31 @@
+# The ROS 2 Jazzy pip wheels were built in manylinux containers, and the
+# <pkg>::<pkg>__rosidl_generator_py targets they export name that container's Python
+# include directories (/opt/python/...), which do not exist here. Drop include
+# directories that do not exist and add this interpreter's. On apt installs every
+# directory exists and this changes nothing.
+function(dhc_fix_wheel_python_includes)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module NumPy)
+  foreach(pkg ${ARGN})
+    set(tgt "${pkg}::${pkg}__rosidl_generator_py")
+    if(NOT TARGET ${tgt})
+      continue()
+    endif()
+    get_target_property(dirs ${tgt} INTERFACE_INCLUDE_DIRECTORIES)
+    if(NOT dirs)
+      continue()
+    endif()
+    set(kept "")
+    set(dropped FALSE)
+    foreach(dir ${dirs})
+      if(EXISTS "${dir}" OR dir MATCHES "^\\$<")
+        list(APPEND kept "${dir}")
+      else()
+        set(dropped TRUE)
+      endif()
+    endforeach()
+    if(dropped)
+      list(APPEND kept ${Python3_INCLUDE_DIRS} ${Python3_NumPy_INCLUDE_DIRS})
+      set_target_properties(${tgt} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${kept}")
+    endif()
+  endforeach()
+endfunction()
