@@ -158,3 +158,58 @@ def test_look_at_and_wrap_angle():
     np.testing.assert_allclose(pose.to_rig([1.0, 1.0, 0.3]), [0.0, 0.0, np.sqrt(2.0)], atol=1e-12)
     np.testing.assert_allclose(wrap_angle([np.pi, -np.pi, 3 * np.pi / 2, 0.1]),
                                [-np.pi, -np.pi, -np.pi / 2, 0.1])
+
+
+# --- TF frames (base_link -> pan_link -> optical frames) ------------------------------------
+from dhc_hardware.vision.rig import optical_frame_transforms, pan_link_transform  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=st.floats(-5, 5), y=st.floats(-5, 5), theta=st.floats(-3.1, 3.1), pan=st.floats(-3.1, 3.1),
+       height=st.floats(0.05, 1.0), forward=st.floats(-0.2, 0.2), offset=st.floats(-0.1, 0.1),
+       tilt=st.floats(-0.6, 0.6), baseline=st.floats(0.05, 0.3))
+def test_tf_chain_reproduces_the_rig_pose_and_camera_centres(x, y, theta, pan, height, forward, offset, tilt,
+                                                            baseline):
+    """world -> base_link -> pan_link -> optical frames gives RigPose.from_robot's rotation and
+    camera centres: the TF tree is built from the same geometry as the planner's model."""
+    mount = RigMount(height=height, forward_offset=forward, camera_offset=offset, tilt=tilt)
+    c, s = np.cos(theta), np.sin(theta)
+    r_wb, t_wb = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]), np.array([x, y, 0.0])
+    r_bp, t_bp = pan_link_transform(pan, mount)
+    (r_pl, t_pl), (r_pr, t_pr) = optical_frame_transforms(mount, baseline)
+    rig = RigPose.from_robot(x, y, theta, pan, mount)
+    centres = rig.camera_centres(baseline)
+    for (r, t), centre in (((r_pl, t_pl), centres[0]), ((r_pr, t_pr), centres[1])):
+        r_w = r_wb @ r_bp @ r
+        t_w = r_wb @ (r_bp @ t + t_bp) + t_wb
+        np.testing.assert_allclose(r_w, rig.rotation, atol=1e-9)     # ideal pair: optical = rig axes
+        np.testing.assert_allclose(t_w, centre, atol=1e-9)
+
+
+def test_optical_frames_of_the_default_mount_in_numbers():
+    (r_l, t_l), (r_r, t_r) = optical_frame_transforms(RigMount(), 0.12)
+    np.testing.assert_allclose(t_l, [0.0, 0.06, 0.0], atol=1e-12)    # left camera: +y of the pan link
+    np.testing.assert_allclose(t_r, [0.0, -0.06, 0.0], atol=1e-12)
+    np.testing.assert_allclose(r_l, R_BODY_OPTICAL, atol=1e-12)      # z forward, x right, y down
+    r, t = pan_link_transform(np.pi / 2, RigMount(height=0.3, forward_offset=0.05))
+    np.testing.assert_allclose(r @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(t, [0.05, 0.0, 0.3])
+
+
+def test_rectification_rotates_each_optical_frame_back():
+    """With rectification rotations, the right frame is at R_left^T (B, 0, 0) in the left one and
+    rotated by R_left^T R_right (the calibration's x_R = R x_L + T with R = R2^T R1)."""
+    from scipy.spatial.transform import Rotation
+    r1 = Rotation.from_rotvec([0.01, -0.02, 0.015]).as_matrix()
+    r2 = Rotation.from_rotvec([-0.012, 0.018, 0.01]).as_matrix()
+    (r_l, t_l), (r_r, t_r) = optical_frame_transforms(RigMount(tilt=0.2), 0.1, r1, r2)
+    np.testing.assert_allclose(r_l.T @ (t_r - t_l), r1.T @ [0.1, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(r_l.T @ r_r, r1.T @ r2, atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs", [{"baseline": 0.0}, {"baseline": float("nan")},
+                                    {"left_rectification": np.diag([1.0, 1.0, -1.0])},
+                                    {"right_rectification": np.eye(2)}])
+def test_optical_frames_reject_bad_geometry(kwargs):
+    with pytest.raises(HardwareConfigError):
+        optical_frame_transforms(RigMount(), **{"baseline": 0.12, **kwargs})

@@ -229,6 +229,74 @@ class RigPose:
         return {"rotation": self.rotation.tolist(), "translation": self.translation.tolist()}
 
 
+def pan_link_transform(pan, mount=None):
+    """``base_link -> pan_link`` at pan angle ``pan``: the pan link turns with the servo.
+
+    The pan link's origin is the pan/tilt pivot (``forward_offset`` ahead of the robot
+    centre, ``height`` above the floor); its axes are the robot's rotated by ``pan``
+    about z (REP 103: x forward, z up). Composed with :func:`optical_frame_transforms`
+    this is exactly :meth:`RigPose.from_robot` (``tests/unit/test_vision_rig.py``).
+
+    Parameters
+    ----------
+    pan : float
+        Servo pan angle, rad (0 = forward, positive = left).
+    mount : RigMount, optional
+
+    Returns
+    -------
+    rotation : ndarray, shape ``(3, 3)``
+        Pan-link axes in base_link (``p_base = R p_pan + t``).
+    translation : ndarray, shape ``(3,)``
+        Pan-link origin in base_link, m.
+    """
+    mount = RigMount() if mount is None else mount
+    pan = _finite("pan", pan)
+    return _rot_z(pan), np.array([mount.forward_offset, 0.0, mount.height])
+
+
+def optical_frame_transforms(mount=None, baseline=PAPER_BASELINE_M, left_rectification=None,
+                             right_rectification=None):
+    """``pan_link -> left optical frame`` and ``pan_link -> right optical frame`` (fixed).
+
+    The rig (rectified, mid-baseline) frame sits ``camera_offset`` ahead of the pivot
+    along the tilted forward axis, pitched down by ``tilt``, with optical axes (x right,
+    y down, z forward). The rectified left and right cameras are ``baseline / 2`` left and
+    right of its origin; each camera's own (unrectified) optical frame, the frame of its
+    ``sensor_msgs/CameraInfo``, is the rectified one rotated back by the camera's
+    rectification ``R`` (CameraInfo ``r``: ``x_rect = R x_camera``). So the right optical
+    frame is at ``R_left^T (baseline, 0, 0)`` in the left one, which is what the right
+    camera's ``P[0, 3] = -fx * baseline`` says (REP 104).
+
+    Parameters
+    ----------
+    mount : RigMount, optional
+    baseline : float
+        Stereo baseline, m (``-P_right[0, 3] / P_right[0, 0]``).
+    left_rectification, right_rectification : array_like, shape ``(3, 3)``, optional
+        Rectification rotations of the cameras (identity for an ideal pair).
+
+    Returns
+    -------
+    tuple of (rotation, translation)
+        For the left and the right optical frame: axes (``(3, 3)``) and origin (``(3,)``,
+        m) in the pan link.
+    """
+    mount = RigMount() if mount is None else mount
+    baseline = _finite("baseline", baseline)
+    if not baseline > 0.0:
+        raise HardwareConfigError(f"baseline: must be positive, got {baseline!r}")
+    r_pan_rig = _rot_y(mount.tilt) @ R_BODY_OPTICAL
+    t_pan_rig = _rot_y(mount.tilt) @ np.array([mount.camera_offset, 0.0, 0.0])
+    out = []
+    for rect, x in ((left_rectification, -0.5 * baseline), (right_rectification, 0.5 * baseline)):
+        rect = np.eye(3) if rect is None else _readonly(rect, (3, 3), "rectification")
+        if not (np.abs(rect.T @ rect - np.eye(3)).max() <= 1e-6 and np.linalg.det(rect) > 0):
+            raise HardwareConfigError("rectification: not a rotation matrix")
+        out.append((r_pan_rig @ rect, t_pan_rig + r_pan_rig @ np.array([x, 0.0, 0.0])))
+    return tuple(out)
+
+
 def rig_pose(x, y, theta, pan=0.0, mount=None):
     """Shorthand for :meth:`RigPose.from_robot`."""
     return RigPose.from_robot(x, y, theta, pan, mount)

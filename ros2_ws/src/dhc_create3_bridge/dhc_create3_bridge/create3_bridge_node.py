@@ -22,6 +22,7 @@ from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import CreateHazards
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
+from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: the robot is the fake world's fake Create 3 (same topics; nothing "
@@ -90,7 +91,7 @@ class Create3BridgeNode(LifecycleNode):
         self.odom_pub = self.create_lifecycle_publisher(Odometry, "odom", RELIABLE)
         self.hazard_pub = self.create_lifecycle_publisher(CreateHazards, "hazards", RELIABLE)
         self.battery_pub = self.create_lifecycle_publisher(BatteryState, "battery", RELIABLE)
-        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", RELIABLE)
+        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         if self.p["robot_cmd_vel_stamped"]:
             self.robot_cmd_pub = self.create_publisher(TwistStamped, f"{ns}/cmd_vel_stamped", cmd_qos)
@@ -270,7 +271,7 @@ class Create3BridgeNode(LifecycleNode):
                                                 "hazard_stops", "auto_resumes", "command")}
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [diagnostics_status(f"{self.get_name()}: iRobot Create 3", self.robot_ns, level,
+        arr.status = [diagnostics_status(diagnostics_name(self, "iRobot Create 3"), self.robot_ns, level,
                                          st.state, values)]
         self.diag_pub.publish(arr)
 

@@ -19,6 +19,7 @@ from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import CreateHazards
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
+from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: 'port' is the fake world's simulated Create pty link"),
@@ -60,7 +61,7 @@ class CreateDriverNode(LifecycleNode):
         self.odom_pub = self.create_lifecycle_publisher(Odometry, "odom", RELIABLE)
         self.hazard_pub = self.create_lifecycle_publisher(CreateHazards, "hazards", RELIABLE)
         self.battery_pub = self.create_lifecycle_publisher(BatteryState, "battery", RELIABLE)
-        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", RELIABLE)
+        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
         self.create_service(Trigger, "resume_safe", self._on_resume_safe)
         lifecycle_autostart(self)
@@ -220,7 +221,7 @@ class CreateDriverNode(LifecycleNode):
                                                 "last_error")}
         arr = DiagnosticArray()
         arr.header.stamp = now
-        arr.status = [diagnostics_status(f"{self.get_name()}: iRobot Create", self.p["port"], level,
+        arr.status = [diagnostics_status(diagnostics_name(self, "iRobot Create"), self.p["port"], level,
                                          st.state, values)]
         self.diag_pub.publish(arr)
 

@@ -23,6 +23,7 @@ from std_srvs.srv import Trigger
 
 from dhc_lifecycle_manager.sequencer import LifecycleSequencer
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, run_node
+from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
 
 PARAMETERS = {
     "node_names": (["create_driver", "servo_driver"], "managed lifecycle nodes (relative names), in bring-up order"),
@@ -57,7 +58,7 @@ class LifecycleManager(Node):
         self.get_clients = {n: self.create_client(GetState, f"{n}/get_state") for n in self.sequencer.node_names}
         self.set_clients = {n: self.create_client(ChangeState, f"{n}/change_state")
                             for n in self.sequencer.node_names}
-        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", RELIABLE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self.create_service(Trigger, "lifecycle_manager/startup", lambda rq, rs: self._set_goal("active", rs))
         self.create_service(Trigger, "lifecycle_manager/shutdown", lambda rq, rs: self._set_goal("inactive", rs))
         self.create_timer(self.p["check_period_s"], self._tick)
@@ -156,7 +157,7 @@ class LifecycleManager(Node):
                 level, msg = DiagnosticStatus.ERROR, problems[node]
             else:
                 level, msg = DiagnosticStatus.WARN, f"{state} -> {self.sequencer.goal}"
-            arr.status.append(diagnostics_status(f"{self.get_name()}: {node}", node, level, msg,
+            arr.status.append(diagnostics_status(diagnostics_name(self, node), node, level, msg,
                                                  {"goal": self.sequencer.goal, "state": state}))
         self.diag_pub.publish(arr)
 

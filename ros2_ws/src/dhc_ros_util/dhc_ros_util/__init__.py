@@ -43,6 +43,22 @@ def declare_parameters(node, specs):
     return values
 
 
+#: Topic of every node's diagnostics: absolute, because diagnostic_aggregator and
+#: rqt_robot_monitor listen on ``/diagnostics`` only; the robot is in each status name
+#: (:func:`diagnostics_name`).
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+
+def diagnostics_name(node, what):
+    """Status name ``<namespace>/<node>: <what>``, e.g. ``r1/create_driver: iRobot Create``.
+
+    The robot (the node's namespace) is part of the name, so the statuses of a team's
+    robots stay apart on the shared ``/diagnostics`` topic (the aggregator groups by the
+    part before ``:``).
+    """
+    return f"{node.get_fully_qualified_name().lstrip('/')}: {what}"
+
+
 def diagnostics_status(name, hardware_id, level, message, values):
     """A DiagnosticStatus with ``values`` (dict) as key/value strings."""
     st = DiagnosticStatus()

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
+from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: 'port' is the fake world's servo pty link"),
@@ -57,7 +58,7 @@ class ServoDriverNode(LifecycleNode):
         self._retry = None
         self.sub = self.create_subscription(Float64, "pan/command", self._on_command, RELIABLE)
         self.js_pub = self.create_lifecycle_publisher(JointState, "joint_states", RELIABLE)
-        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", RELIABLE)
+        self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         if not lifecycle_autostart(self) and self.p["autostart"]:
             self.get_logger().warning(f"servo bus {self.p['port']} not ready; retrying")
             self._retry = self.create_timer(self.p["reconnect_period_s"], self._retry_start)
@@ -187,7 +188,7 @@ class ServoDriverNode(LifecycleNode):
                 st.state, DiagnosticStatus.ERROR)
             message = st.state
         values.update({"rejected_goals": self.rejected, "errors": self.errors})
-        arr.status = [diagnostics_status(f"{self.get_name()}: pan servo", self.p["port"], level, message, values)]
+        arr.status = [diagnostics_status(diagnostics_name(self, "pan servo"), self.p["port"], level, message, values)]
         self.diag_pub.publish(arr)
 
 

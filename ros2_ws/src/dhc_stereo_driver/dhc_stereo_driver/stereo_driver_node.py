@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import LandmarkEstimateArray
 from dhc_ros_util import IMAGES, LATCHED, RELIABLE, declare_parameters, diagnostics_status, run_node
+from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: render synthetic images of the fake world"),
@@ -81,7 +82,7 @@ class StereoDriver(Node):
                      self.create_publisher(Image, "stereo/right/image_raw", IMAGES),
                      self.create_publisher(CameraInfo, "stereo/left/camera_info", IMAGES),
                      self.create_publisher(CameraInfo, "stereo/right/camera_info", IMAGES))
-        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", RELIABLE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         if self.p["use_fake_hardware"]:
             self.create_subscription(PoseStamped, "fake/base_truth", self._on_base_truth, RELIABLE,
                                      callback_group=cb)
@@ -230,7 +231,7 @@ class StereoDriver(Node):
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         level = DiagnosticStatus.OK if self.capture is not None else DiagnosticStatus.ERROR
-        arr.status = [diagnostics_status(f"{self.get_name()}: stereo cameras",
+        arr.status = [diagnostics_status(diagnostics_name(self, "stereo cameras"),
                                          "synthetic" if self.p["use_fake_hardware"] else self.p["backend"],
                                          level, "ok" if level == DiagnosticStatus.OK else "no camera",
                                          {"frames": self.frames, "failures": self.failures})]
