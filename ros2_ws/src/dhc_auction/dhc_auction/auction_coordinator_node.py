@@ -46,6 +46,7 @@ PARAMETERS = {
     "team_names": ([""], "every robot of the team in team-file order; the index is the auction id (tie-break order)"),
     "teammates": ([""], "the other robots (whose auction/state this node listens to)"),
     "bundle_path": ("", "policy bundle directory"),
+    "map_frame": ("map", "frame id of the positions in auction/state and auction/task (the motion-capture frame)"),
     "start_x": (0.0, "depot (start) position x in the map frame [m]"),
     "start_y": (0.0, "depot (start) position y in the map frame [m]"),
     "comm_range_m": (1500.0, "communication range Delta [m]: messages from farther senders are ignored"),
@@ -75,11 +76,12 @@ def state_to_message(msg, index_of):
         claim_stamps=list(msg.claim_stamps), sensed=list(msg.sensed))
 
 
-def message_to_state(m, name, stamp, completed=()):
-    """AuctionState of an outgoing AuctionMessage (``completed``: the clusters this robot declared)."""
+def message_to_state(m, name, stamp, completed=(), frame="map"):
+    """AuctionState of an outgoing AuctionMessage (``completed``: the clusters this robot declared;
+    ``frame``: frame id of its positions)."""
     s = AuctionState()
     s.header.stamp = stamp
-    s.header.frame_id = "map"
+    s.header.frame_id = frame
     s.robot_id = name
     s.sender = m.sender
     s.stamp_s = float(m.stamp)
@@ -192,7 +194,7 @@ class AuctionCoordinator(Node):
         inbox, self.inbox = self.inbox, []
         for m in self.robot.communicate(self._now(), inbox):
             self.state_pub.publish(message_to_state(m, self.p["robot_id"], self.get_clock().now().to_msg(),
-                                                    self.robot.completed))
+                                                    self.robot.completed, self.p["map_frame"]))
         self._handle_events(self.robot.pop_events())
 
     def _progress(self):
@@ -258,7 +260,7 @@ class AuctionCoordinator(Node):
         self.last_arc = 0.0
         t = NavigationTask()
         t.header.stamp = self.get_clock().now().to_msg()
-        t.header.frame_id = "map"
+        t.header.frame_id = self.p["map_frame"]
         t.sequence = self.sequence
         t.mode = mode
         t.cluster_id = int(cmd.cluster)

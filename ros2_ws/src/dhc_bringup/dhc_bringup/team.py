@@ -56,6 +56,10 @@ WORLD_NODE = ("dhc_fake_world", "fake_world")
 #: nodes it then brings up in this order (their own ``autostart`` is turned off).
 LIFECYCLE_MANAGER = ("dhc_lifecycle_manager", "lifecycle_manager")
 MANAGED_NODES = ("create_driver", "servo_driver")
+#: Nodes that publish a robot's frames (README.md "Frames"): their ``frame_prefix``
+#: defaults to ``<robot>/`` so every robot's tree is its own (``r1/odom``, ``r1/base_link``,
+#: ...); a parameter file or the robot's overrides may set another prefix.
+FRAME_NODES = ("create_driver", "create3_bridge", "stereo_driver")
 
 _TOP_KEYS = {"name", "scenario", "bundle", "use_fake_hardware", "parameters", "robots",
              "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager", "foxglove"}
@@ -286,7 +290,8 @@ def _load_parameter_file(path, field):
 def node_specs(team, bundle_path, run_dir, extra=None):
     """Every node of the team, with its namespace and merged parameters.
 
-    Parameters are merged in this order (later wins): the team's parameter files,
+    Parameters are merged in this order (later wins): the robot's frame prefix
+    (``frame_prefix: <robot>/`` of the :data:`FRAME_NODES`), the team's parameter files,
     the per-robot overrides, then what the mission itself decides (bundle path, robot
     id, start pose, teammates, fake-hardware ports under ``run_dir``), then ``extra``.
 
@@ -336,7 +341,7 @@ def node_specs(team, bundle_path, run_dir, extra=None):
         robot_nodes = robot.robot_nodes() + ((LIFECYCLE_MANAGER,) if team.lifecycle_manager else ())
         managed = tuple(robot.base_node[1] if n == "create_driver" else n for n in MANAGED_NODES)
         for package, exe in robot_nodes:
-            params = {}
+            params = {"frame_prefix": f"{robot.name}/"} if exe in FRAME_NODES else {}
             for f in files:
                 params.update(copy.deepcopy(f.get(exe, {})))
             params.update(copy.deepcopy(robot.parameters.get(exe, {})))

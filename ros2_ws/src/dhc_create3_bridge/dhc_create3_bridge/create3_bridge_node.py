@@ -23,6 +23,7 @@ from std_srvs.srv import Trigger
 from dhc_interfaces.msg import CreateHazards
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
 from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
+from dhc_ros_util.tf import BaseFrames
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: the robot is the fake world's fake Create 3 (same topics; nothing "
@@ -50,7 +51,10 @@ PARAMETERS = {
     "tick_rate_hz": (50.0, "rate of the deadman / feedback supervision [Hz]"),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),
-    "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/'"),
+    "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/' (the team launcher sets '<robot>/')"),
+    "map_frame": ("map", "world frame id: parent of odom_frame (map -> odom from mocap/pose, on /tf)"),
+    "mocap_tf_timeout_s": (1.0, "map -> odom is sent only while the last motion-capture pose is younger "
+                                "than this [s]"),
     "autostart": (True, "configure and activate at start"),
 }
 
@@ -98,6 +102,8 @@ class Create3BridgeNode(LifecycleNode):
         else:
             self.robot_cmd_pub = self.create_publisher(Twist, f"{ns}/cmd_vel", cmd_qos)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
+        self.frames = BaseFrames(self, self.p["map_frame"], self._frame("odom_frame"), self._frame("base_frame"),
+                                 mocap_timeout_s=self.p["mocap_tf_timeout_s"])
         self.create_subscription(Odometry, f"{ns}/odom", self._on_robot_odom, qos)
         self.create_subscription(HazardDetectionVector, f"{ns}/hazard_detection", self._on_robot_hazards, qos)
         self.create_subscription(KidnapStatus, f"{ns}/kidnap_status", self._on_robot_kidnap, qos)
@@ -183,6 +189,8 @@ class Create3BridgeNode(LifecycleNode):
         out.pose = msg.pose
         out.twist = msg.twist
         self.odom_pub.publish(out)
+        self.frames.publish(out.header.stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
+                            yaw_of(msg.pose.pose.orientation))
 
     def _on_robot_hazards(self, msg):
         from dhc_hardware.create3.base import Hazard

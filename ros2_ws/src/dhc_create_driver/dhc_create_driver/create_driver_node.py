@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 from dhc_interfaces.msg import CreateHazards
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
 from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
+from dhc_ros_util.tf import BaseFrames
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: 'port' is the fake world's simulated Create pty link"),
@@ -42,7 +43,10 @@ PARAMETERS = {
     "odom_rate_hz": (50.0, "odom publish rate [Hz]"),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),
-    "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/'"),
+    "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/' (the team launcher sets '<robot>/')"),
+    "map_frame": ("map", "world frame id: parent of odom_frame (map -> odom from mocap/pose, on /tf)"),
+    "mocap_tf_timeout_s": (1.0, "map -> odom is sent only while the last motion-capture pose is younger "
+                                "than this [s]"),
     "autostart": (True, "configure and activate at start"),
 }
 
@@ -63,6 +67,8 @@ class CreateDriverNode(LifecycleNode):
         self.battery_pub = self.create_lifecycle_publisher(BatteryState, "battery", RELIABLE)
         self.diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, RELIABLE)
+        self.frames = BaseFrames(self, self.p["map_frame"], self._frame("odom_frame"), self._frame("base_frame"),
+                                 mocap_timeout_s=self.p["mocap_tf_timeout_s"])
         self.create_service(Trigger, "resume_safe", self._on_resume_safe)
         lifecycle_autostart(self)
 
@@ -169,6 +175,7 @@ class CreateDriverNode(LifecycleNode):
         tcov[0], tcov[5], tcov[30], tcov[35] = float(tc[0]), float(tc[1]), float(tc[2]), float(tc[3])
         m.twist.covariance = tcov
         self.odom_pub.publish(m)
+        self.frames.publish(m.header.stamp, est.x_m, est.y_m, est.theta_rad)
 
     def _publish_hazards(self):
         if self.driver is None or not self.active:

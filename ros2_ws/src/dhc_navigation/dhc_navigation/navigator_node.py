@@ -53,6 +53,7 @@ from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
 PARAMETERS = {
     "robot_id": ("r1", "this robot's name"),
     "bundle_path": ("", "policy bundle directory"),
+    "map_frame": ("map", "frame id of task_status positions (the motion-capture frame)"),
     "teammates": ([""], "names of the other robots (their task_status gives their positions)"),
     "control_rate_hz": (20.0, "control loop rate [Hz]"),
     "max_speed_mps": (0.20, "forward speed limit [m/s]"),
@@ -498,7 +499,7 @@ class Navigator(Node):
             return
         m = TaskStatus()
         m.header.stamp = self.get_clock().now().to_msg()
-        m.header.frame_id = "map"
+        m.header.frame_id = self.p["map_frame"]
         m.robot_id = self.p["robot_id"]
         if self.task is not None:
             m.task_sequence = self.task.sequence

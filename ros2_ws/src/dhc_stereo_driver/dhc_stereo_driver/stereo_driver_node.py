@@ -14,6 +14,14 @@ shows the world as it was at its image stamp, like a real exposure: the capture 
 (at most ``truth_wait_s``) until the fake world's truth stamped at or after that instant
 has arrived and renders from the truth interpolated there, however late the messages
 come on a loaded machine.
+
+Frames (``frame_prefix`` + name; the team launcher sets the prefix ``<robot>/``): the left
+image and camera_info are in ``left_frame``, the right ones in ``right_frame``, the two
+cameras' own optical frames, ``baseline`` apart as the right camera's ``P[0, 3] =
+-fx * baseline`` says. Both hang off ``pan_frame`` by fixed transforms (from the mount
+parameters and the calibration that camera_info carries), sent once on ``/tf_static``;
+``base_frame -> pan_frame`` (the pan angle of each ``joint_states`` message, at its
+stamp) goes on ``/tf`` (see :mod:`dhc_hardware.vision.rig`).
 """
 import bisect
 import collections
@@ -32,6 +40,7 @@ from std_srvs.srv import Trigger
 from dhc_interfaces.msg import LandmarkEstimateArray
 from dhc_ros_util import IMAGES, LATCHED, RELIABLE, declare_parameters, diagnostics_status, run_node
 from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
+from dhc_ros_util.tf import TF_QOS, TF_STATIC_QOS, TF_STATIC_TOPIC, TF_TOPIC, frame_id, transform_stamped
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: render synthetic images of the fake world"),
@@ -56,7 +65,12 @@ PARAMETERS = {
     "timeout_s": (1.0, "frame timeout [s]"),
     "truth_wait_s": (1.0, "fake hardware: wait at most this long for the world's truth at the image stamp [s]"),
     "rate_hz": (0.0, "continuous capture rate [Hz]; 0 = only on stereo/capture"),
-    "frame_id": ("stereo_optical", "frame id of the images (optical frame, mid-baseline)"),
+    "frame_prefix": ("", "prefix of every frame id below, e.g. 'r1/' (the team launcher sets '<robot>/')"),
+    "base_frame": ("base_link", "robot body frame, parent of pan_frame"),
+    "pan_frame": ("pan_link", "frame turning with the pan servo (origin at the pan/tilt pivot)"),
+    "left_frame": ("stereo_left_optical_frame", "optical frame of the left camera: its images and camera_info"),
+    "right_frame": ("stereo_right_optical_frame", "optical frame of the right camera: its images and camera_info"),
+    "pan_joint": ("pan_joint", "name of the pan joint in joint_states (base_frame -> pan_frame on /tf)"),
 }
 
 
@@ -69,7 +83,10 @@ class StereoDriver(Node):
         from dhc_hardware.factory import stereo_calibration
         self.calibration = stereo_calibration(self.p)
         left_info, right_info = self.calibration.to_camera_info_dicts()
-        self.infos = (self._info_msg(left_info), self._info_msg(right_info))
+        self.frame_ids = {k: frame_id(self.p["frame_prefix"], self.p[f"{k}_frame"])
+                          for k in ("base", "pan", "left", "right")}
+        self.infos = (self._info_msg(left_info, self.frame_ids["left"]),
+                      self._info_msg(right_info, self.frame_ids["right"]))
         self.lock = threading.Lock()
         self.capture = None
         self.frames = 0
@@ -83,6 +100,7 @@ class StereoDriver(Node):
                      self.create_publisher(CameraInfo, "stereo/left/camera_info", IMAGES),
                      self.create_publisher(CameraInfo, "stereo/right/camera_info", IMAGES))
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
+        self._start_tf()
         if self.p["use_fake_hardware"]:
             self.create_subscription(PoseStamped, "fake/base_truth", self._on_base_truth, RELIABLE,
                                      callback_group=cb)
@@ -96,6 +114,46 @@ class StereoDriver(Node):
         if self.p["rate_hz"] > 0:
             self.create_timer(1.0 / self.p["rate_hz"], self._stream, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(1.0, self._publish_diagnostics, callback_group=cb)
+
+    # frames ------------------------------------------------------------------------------------
+    def _mount(self):
+        from dhc_hardware.vision.rig import RigMount
+        return RigMount(height=self.p["mount_height_m"], forward_offset=self.p["mount_forward_m"],
+                        tilt=self.p["mount_tilt_rad"])
+
+    def _start_tf(self):
+        """Static ``pan_frame -> left/right optical frames`` (from the calibration published in
+        camera_info and the mount) on /tf_static; ``base_frame -> pan_frame`` on /tf per joint state."""
+        from rclpy.qos import qos_profile_sensor_data
+        from tf2_msgs.msg import TFMessage
+
+        from dhc_hardware.vision.rig import optical_frame_transforms
+        cal = self.calibration
+        (r_l, t_l), (r_r, t_r) = optical_frame_transforms(self._mount(), cal.baseline, cal.R1, cal.R2)
+        stamp = self.get_clock().now().to_msg()
+        f = self.frame_ids
+        self.static_tf = TFMessage(transforms=[
+            transform_stamped(f["pan"], f["left"], stamp, rotation=r_l, translation=t_l),
+            transform_stamped(f["pan"], f["right"], stamp, rotation=r_r, translation=t_r)])
+        self.static_tf_pub = self.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC_QOS)
+        self.static_tf_pub.publish(self.static_tf)
+        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
+        self._tf_type = TFMessage
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
+
+    def _on_joint_states(self, msg):
+        from dhc_hardware.errors import HardwareConfigError
+        from dhc_hardware.vision.rig import pan_link_transform
+        try:
+            pan = msg.position[list(msg.name).index(self.p["pan_joint"])]
+            rot, trans = pan_link_transform(pan, self._mount())
+        except (ValueError, IndexError, HardwareConfigError) as exc:
+            self.get_logger().warning(f"joint_states without a usable {self.p['pan_joint']!r} position "
+                                      f"({exc}); no {self.frame_ids['pan']} transform", throttle_duration_sec=5.0)
+            return
+        self.tf_pub.publish(self._tf_type(transforms=[
+            transform_stamped(self.frame_ids["base"], self.frame_ids["pan"], msg.header.stamp,
+                              rotation=rot, translation=trans)]))
 
     # backends ------------------------------------------------------------------------------
     def _open_real(self):
@@ -156,7 +214,7 @@ class StereoDriver(Node):
 
     def _truth_rig_pose(self):
         """The true rig pose at the stamp of the pair being captured (fake hardware)."""
-        from dhc_hardware.vision.rig import RigMount, RigPose
+        from dhc_hardware.vision.rig import RigPose
         ns = self._capture_ns
         deadline = time.monotonic() + self.p["truth_wait_s"]
         while True:
@@ -168,9 +226,7 @@ class StereoDriver(Node):
                                    f"{self.p['truth_wait_s']} s")
             time.sleep(0.005)
         x, y, yaw = base
-        mount = RigMount(height=self.p["mount_height_m"], forward_offset=self.p["mount_forward_m"],
-                         tilt=self.p["mount_tilt_rad"])
-        return RigPose.from_robot(x, y, yaw, pan[0], mount)
+        return RigPose.from_robot(x, y, yaw, pan[0], self._mount())
 
     # capture ---------------------------------------------------------------------------------
     def _grab_and_publish(self):
@@ -190,8 +246,9 @@ class StereoDriver(Node):
             self.get_logger().warning(f"capture failed: {exc}", throttle_duration_sec=2.0)
             return False, str(exc)
         stamp = now.to_msg() if self.p["use_fake_hardware"] else self.get_clock().now().to_msg()
-        for pub, img in ((self.pubs[0], frame.left), (self.pubs[1], frame.right)):
-            pub.publish(self._image_msg(img, stamp))
+        for pub, img, frame_name in ((self.pubs[0], frame.left, self.frame_ids["left"]),
+                                     (self.pubs[1], frame.right, self.frame_ids["right"])):
+            pub.publish(self._image_msg(img, stamp, frame_name))
         for pub, info in ((self.pubs[2], self.infos[0]), (self.pubs[3], self.infos[1])):
             info.header.stamp = stamp
             pub.publish(info)
@@ -205,10 +262,10 @@ class StereoDriver(Node):
     def _stream(self):
         self._grab_and_publish()
 
-    def _image_msg(self, img, stamp):
+    def _image_msg(self, img, stamp, frame_name):
         m = Image()
         m.header.stamp = stamp
-        m.header.frame_id = self.p["frame_id"]
+        m.header.frame_id = frame_name
         arr = np.ascontiguousarray(img)
         m.height, m.width = int(arr.shape[0]), int(arr.shape[1])
         if arr.ndim == 2:
@@ -218,9 +275,9 @@ class StereoDriver(Node):
         m.data = arr.tobytes()
         return m
 
-    def _info_msg(self, d):
+    def _info_msg(self, d, frame_name):
         m = CameraInfo()
-        m.header.frame_id = self.p["frame_id"]
+        m.header.frame_id = frame_name
         m.height, m.width = int(d["height"]), int(d["width"])
         m.distortion_model = d["distortion_model"]
         m.d, m.k, m.r, m.p = list(d["d"]), list(d["k"]), list(d["r"]), list(d["p"])
