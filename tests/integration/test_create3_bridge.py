@@ -1,5 +1,6 @@
 """create3_bridge over real DDS against the fake Create 3 (fake_create3): driving, clamping,
 a cliff and an odom stall handled the way create_driver handles a cliff and a feedback loss."""
+import math
 import time
 
 import pytest
@@ -182,3 +183,38 @@ def test_stamped_commands_drive_the_robot_on_cmd_vel_stamped(ros, start_node, tm
     assert odom[-1].twist.twist.linear.x > 0.1, bridge.log()
     assert stamped[-1].header.frame_id == "base_link" and stamped[-1].twist.linear.x == pytest.approx(0.2)
     assert ros.count_publishers("/r1/create3/cmd_vel") == 0
+
+
+def test_bridge_publishes_the_base_frames_and_robot_named_diagnostics(ros, start_node, tmp_path):
+    """odom -> base_link from the robot's odometry and map -> odom from motion capture (map ->
+    base_link = the mocap pose) under the robot's prefix; diagnostics on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from tf2_msgs.msg import TFMessage
+
+    from dhc_ros_util.tf import TF_QOS, compose_planar, yaw_of
+    robot = start_node("dhc_fake_world", "fake_create3", "/r1", {"start_pose": "[0.0, 0.0, 0.0]"}, tmp_path)
+    bridge = start_node("dhc_create3_bridge", "create3_bridge", "/r1", {"frame_prefix": "r1/"}, tmp_path)
+    tfs, names = {}, set()
+    ros.create_subscription(TFMessage, "/tf", lambda m: tfs.update(
+        {(t.header.frame_id, t.child_frame_id): t for t in m.transforms}), TF_QOS)
+    ros.create_subscription(DiagnosticArray, "/diagnostics", lambda m: names.update(s.name for s in m.status), 10)
+    mocap = ros.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
+    x, y, yaw = 1.25, -0.75, 2.0
+
+    def play():
+        p = PoseStamped()
+        p.header.stamp, p.header.frame_id = ros.get_clock().now().to_msg(), "map"
+        p.pose.position.x, p.pose.position.y = x, y
+        p.pose.orientation.z, p.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        mocap.publish(p)
+    ros.create_timer(0.05, play)
+    keys = [("map", "r1/odom"), ("r1/odom", "r1/base_link")]
+    assert spin_until(ros, lambda: all(k in tfs for k in keys), 60), (sorted(tfs), bridge.log() + robot.log())
+    spin_until(ros, lambda: False, 0.5)
+
+    def planar(t):
+        return (t.transform.translation.x, t.transform.translation.y, yaw_of(t.transform.rotation))
+    base_in_map = compose_planar(planar(tfs[keys[0]]), planar(tfs[keys[1]]))
+    assert base_in_map == pytest.approx((x, y, yaw), abs=1e-3)
+    assert spin_until(ros, lambda: "r1/create3_bridge: iRobot Create 3" in names, 10), sorted(names)

@@ -40,8 +40,10 @@ def test_manager_brings_the_servo_driver_up_and_down(ros, start_node, tmp_path):
                           "retry_period_s": 0.5, "wait_for_node_s": 1.0}, tmp_path)
     js, diags = [], []
     ros.create_subscription(JointState, "/r1/joint_states", js.append, 10)
-    ros.create_subscription(DiagnosticArray, "/r1/diagnostics",
-                            lambda m: diags.append({s.hardware_id: (s.level, s.message) for s in m.status}), 10)
+    names = set()
+    ros.create_subscription(DiagnosticArray, "/diagnostics",
+                            lambda m: (diags.append({s.hardware_id: (s.level, s.message) for s in m.status}),
+                                       names.update(s.name for s in m.status)), 10)
     get_state = ros.create_client(GetState, "/r1/servo_driver/get_state")
 
     # no servo on the port yet: configure fails and is retried, nothing is published
@@ -58,6 +60,9 @@ def test_manager_brings_the_servo_driver_up_and_down(ros, start_node, tmp_path):
         last = ours()[-1]
         assert last["servo_driver"] == (b"\x00", "active")
         assert last["ghost"] == (b"\x02", "not answering")
+        # /diagnostics is shared by the team: the robot is in every status name
+        wanted = {"r1/lifecycle_manager: servo_driver", "r1/lifecycle_manager: ghost", "r1/servo_driver: pan servo"}
+        assert spin_until(ros, lambda: wanted <= names, 10), sorted(names)
 
         res = _call(ros, ros.create_client(Trigger, "/r1/lifecycle_manager/shutdown"), Trigger.Request())
         assert res.success and "ghost, servo_driver" in res.message                # reverse order
