@@ -36,6 +36,21 @@ def test_valid_team_file_and_node_specs(tmp_path):
     assert auction["/r2"]["team_names"] == ["r1", "r2"] and auction["/r2"]["start_x"] == 1.0
 
 
+def test_every_robot_gets_its_own_frame_prefix(tmp_path):
+    """The frame-publishing nodes default to frame_prefix '<robot>/' (r1/odom, r2/odom, ...);
+    a robot's own override wins; the other nodes get no frame_prefix parameter."""
+    r2 = dict(BASE["robots"][1], parameters={"stereo_driver": {"frame_prefix": "left_robot/"}})
+    r3 = {"name": "r3", "start_pose": [2.0, -1.0, 1.57], "base": "create3"}
+    team = team_mod.load_team(write(tmp_path, dict(BASE, robots=[BASE["robots"][0], r2, r3])))
+    specs = team_mod.node_specs(team, tmp_path / "bundle", tmp_path / "run")
+    prefixes = {(s.namespace, s.executable): s.parameters["frame_prefix"] for s in specs
+                if "frame_prefix" in s.parameters}
+    assert prefixes == {("/r1", "create_driver"): "r1/", ("/r1", "stereo_driver"): "r1/",
+                        ("/r2", "create_driver"): "r2/", ("/r2", "stereo_driver"): "left_robot/",
+                        ("/r3", "create3_bridge"): "r3/", ("/r3", "stereo_driver"): "r3/"}
+    assert set(team_mod.FRAME_NODES) == {"create_driver", "create3_bridge", "stereo_driver"}
+
+
 def test_lifecycle_manager_option(tmp_path):
     r1 = dict(BASE["robots"][0], parameters={"lifecycle_manager": {"retry_period_s": 5.0}})
     doc = dict(BASE, lifecycle_manager=True, robots=[r1, BASE["robots"][1]])

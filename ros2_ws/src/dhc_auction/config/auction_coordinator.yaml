@@ -9,6 +9,8 @@ auction_coordinator:
   teammates: ['']
   # policy bundle directory
   bundle_path: ''
+  # frame id of the positions in auction/state and auction/task (the motion-capture frame)
+  map_frame: map
   # depot (start) position x in the map frame [m]
   start_x: 0.0
   # depot (start) position y in the map frame [m]

@@ -31,7 +31,11 @@ create_driver:
   odom_frame: odom
   # child frame id of odom
   base_frame: base_link
-  # prefix of odom_frame and base_frame, e.g. 'r1/'
+  # prefix of odom_frame and base_frame, e.g. 'r1/' (the team launcher sets '<robot>/')
   frame_prefix: ''
+  # world frame id: parent of odom_frame (map -> odom from mocap/pose, on /tf)
+  map_frame: map
+  # map -> odom is sent only while the last motion-capture pose is younger than this [s]
+  mocap_tf_timeout_s: 1.0
   # configure and activate at start
   autostart: true

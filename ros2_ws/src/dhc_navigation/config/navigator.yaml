@@ -5,6 +5,8 @@ navigator:
   robot_id: r1
   # policy bundle directory
   bundle_path: ''
+  # frame id of task_status positions (the motion-capture frame)
+  map_frame: map
   # names of the other robots (their task_status gives their positions)
   teammates: ['']
   # control loop rate [Hz]

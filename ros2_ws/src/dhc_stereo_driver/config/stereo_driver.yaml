@@ -45,5 +45,15 @@ stereo_driver:
   truth_wait_s: 1.0
   # continuous capture rate [Hz]; 0 = only on stereo/capture
   rate_hz: 0.0
-  # frame id of the images (optical frame, mid-baseline)
-  frame_id: stereo_optical
+  # prefix of every frame id below, e.g. 'r1/' (the team launcher sets '<robot>/')
+  frame_prefix: ''
+  # robot body frame, parent of pan_frame
+  base_frame: base_link
+  # frame turning with the pan servo (origin at the pan/tilt pivot)
+  pan_frame: pan_link
+  # optical frame of the left camera: its images and camera_info
+  left_frame: stereo_left_optical_frame
+  # optical frame of the right camera: its images and camera_info
+  right_frame: stereo_right_optical_frame
+  # name of the pan joint in joint_states (base_frame -> pan_frame on /tf)
+  pan_joint: pan_joint
