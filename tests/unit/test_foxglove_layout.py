@@ -33,3 +33,11 @@ def test_layout_shows_markers_cameras_and_errors():
     assert f'"{fl.TRUTH_TOPIC}"' in src
     # the plot reads what the script publishes
     assert f"{fl.ERROR_TOPIC}.errors[:].error_m" in text and f"{fl.ERROR_TOPIC}.errors[:].bound_3sigma_m" in text
+
+
+def test_layout_follows_the_map_frame_parameter(tmp_path):
+    assert fl.main(["--robots", "r1", "--map-frame", "world", "-o", str(tmp_path / "w.json")]) == 0
+    text = (tmp_path / "w.json").read_text()
+    assert '"followTf":"world"' in text.replace(" ", "") and '"followTf":"map"' not in text.replace(" ", "")
+    default = fl.team_layout(["r1"]).to_json().replace(" ", "")
+    assert '"followTf":"map"' in default

@@ -46,24 +46,53 @@ PARAMETERS = {
 }
 
 
+#: Latched topics of this type have one message per publisher (``/tf_static``: every robot's
+#: stereo driver sends all its static transforms at once): their kept message is the merge.
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+
+
 class LatchedStore:
-    """Last message of each latched channel, re-sent to a client when it subscribes."""
+    """Last message of each latched channel, re-sent to a client when it subscribes.
+
+    A latched ``tf2_msgs/msg/TFMessage`` channel (``/tf_static``) keeps the union of the
+    transforms it has carried (the last one per child frame), not only the last message:
+    its publishers (one per robot) each send their own frames once, and a client that
+    connects later must get every robot's.
+    """
 
     def __init__(self):
         self.lock = threading.Lock()
         self.last = {}              # channel id -> (channel, data, log_time)
         self.latched = set()        # channel ids
+        self.tf = {}                # channel id of a latched TFMessage channel -> {child frame: transform}
         self.resent = 0
 
-    def mark(self, channel):
+    def mark(self, channel, msgtype=None):
         with self.lock:
             self.latched.add(channel.id())
+            if msgtype is not None and normalize_type_name(msgtype) == TF_TYPE:
+                self.tf[channel.id()] = {}
 
     def keep(self, channel, data, log_time):
         cid = channel.id()
         with self.lock:
-            if cid in self.latched:
-                self.last[cid] = (channel, data, log_time)
+            if cid not in self.latched:
+                return
+            if cid in self.tf:
+                data = self._merge_tf(cid, data)
+            self.last[cid] = (channel, data, log_time)
+
+    def _merge_tf(self, cid, data):
+        from rclpy.serialization import deserialize_message, serialize_message
+        from tf2_msgs.msg import TFMessage
+        try:
+            msg = deserialize_message(bytes(data), TFMessage)
+        except Exception:            # not decodable: keep it as it came
+            return data
+        frames = self.tf[cid]
+        for t in msg.transforms:
+            frames[t.child_frame_id] = t
+        return serialize_message(TFMessage(transforms=[frames[k] for k in sorted(frames)]))
 
     def on_subscribe(self, client, channel_view):
         """foxglove ServerListener callback (SDK thread): send the kept message."""
@@ -135,7 +164,7 @@ class FoxgloveBridge(Node):
                                    message_encoding="cdr")
         self.channels[topic] = channel
         if latched:
-            self.latched.mark(channel)
+            self.latched.mark(channel, msgtype)
         self.create_subscription(cls, topic, lambda data, info, ch=channel: self._forward(ch, data, info),
                                  qos, raw=True)
         self.get_logger().info(f"forwarding {topic} [{msgtype}]{' (latched)' if latched else ''}")

@@ -60,8 +60,9 @@ def landmark_error_script(robot_names):
             .replace("__TRUTH__", TRUTH_TOPIC))
 
 
-def team_layout(robot_names):
-    """The layout (``foxglove.layouts.Layout``) of a team.
+def team_layout(robot_names, map_frame="map"):
+    """The layout (``foxglove.layouts.Layout``) of a team; the 3D panel follows ``map_frame``
+    (the team's ``map_frame`` parameter: the root of every robot's TF tree).
 
     Raises
     ------
@@ -75,8 +76,8 @@ def team_layout(robot_names):
     topics = {MARKERS_TOPIC: fl.BaseRendererRosMarkerTopicSettings(visible=True)}
     for r in robot_names:
         topics[f"/{r}/mocap/pose"] = fl.BaseRendererPoseTopicSettings(visible=True, type="arrow")
-    three_d = fl.ThreeDeePanel(title="team (map frame)",
-                               config=fl.ThreeDeeConfig(follow_tf="map", topics=topics))
+    three_d = fl.ThreeDeePanel(title=f"team ({map_frame} frame)",
+                               config=fl.ThreeDeeConfig(follow_tf=map_frame, topics=topics))
     cams = fl.TabContainer(tabs=[
         fl.TabItem(title=f"{r} cameras", content=fl.SplitContainer(direction="column", items=[
             fl.SplitItem(content=fl.ImagePanel(title=f"{r} {side}", config=fl.ImageConfig(
@@ -104,10 +105,11 @@ def main(argv=None):
     """``dhc-foxglove-layout``: write a team's Foxglove layout JSON."""
     p = argparse.ArgumentParser(prog="dhc-foxglove-layout", description=__doc__.splitlines()[0])
     p.add_argument("--robots", nargs="+", default=["r1", "r2"], help="robot names (default: r1 r2)")
+    p.add_argument("--map-frame", default="map", help="frame the 3D panel follows (default: map)")
     p.add_argument("-o", "--output", required=True, help="layout file to write (.json)")
     args = p.parse_args(argv)
     try:
-        text = team_layout(args.robots).to_json()
+        text = team_layout(args.robots, args.map_frame).to_json()
     except RuntimeError as exc:
         print(f"dhc-foxglove-layout: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,9 @@ ROBOT_TOPICS = (
 #: Team-wide topics: (topic, type, latched).
 TEAM_TOPICS = (
     ("/mission/markers", "visualization_msgs/msg/MarkerArray", True),
+    ("/tf", "tf2_msgs/msg/TFMessage", False),
+    ("/tf_static", "tf2_msgs/msg/TFMessage", True),      # every robot's static frames, merged
+    ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", False),
 )
 #: Only with fake hardware.
 FAKE_TOPICS = (
