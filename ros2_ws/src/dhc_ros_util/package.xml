@@ -7,6 +7,8 @@
   <maintainer email="dhc-maintainers@example.com">dhc maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
