@@ -211,10 +211,12 @@ def test_bridge_publishes_the_base_frames_and_robot_named_diagnostics(ros, start
     ros.create_timer(0.05, play)
     keys = [("map", "r1/odom"), ("r1/odom", "r1/base_link")]
     assert spin_until(ros, lambda: all(k in tfs for k in keys), 60), (sorted(tfs), bridge.log() + robot.log())
-    spin_until(ros, lambda: False, 0.5)
 
     def planar(t):
         return (t.transform.translation.x, t.transform.translation.y, yaw_of(t.transform.rotation))
-    base_in_map = compose_planar(planar(tfs[keys[0]]), planar(tfs[keys[1]]))
-    assert base_in_map == pytest.approx((x, y, yaw), abs=1e-3)
+
+    def base_in_map():
+        return compose_planar(planar(tfs[keys[0]]), planar(tfs[keys[1]]))
+    spin_until(ros, lambda: math.dist(base_in_map()[:2], (x, y)) < 1e-3, 10)
+    assert base_in_map() == pytest.approx((x, y, yaw), abs=1e-3)
     assert spin_until(ros, lambda: "r1/create3_bridge: iRobot Create 3" in names, 10), sorted(names)

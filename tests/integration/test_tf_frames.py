@@ -125,7 +125,11 @@ def test_two_robots_publish_their_trees_and_diagnostics(ros, team_graph):
     assert not any(k in tfs for k in wanted_static)
     assert {c for _, c in list(tfs) + list(static)} >= {f"{n}/{f}" for n in ROBOTS
                                                        for f in ("odom", "base_link", "pan_link")}
-    spin_until(ros, lambda: False, 0.5)                # a few more mocap rounds: map -> odom settles
+
+    def settled():                                     # map -> base_link = the mocap pose, once matched
+        merged = {**tfs, **static}
+        return all(np.allclose(_chain(merged, _frames(n)[:3])[:2, 3], ROBOTS[n][:2], atol=2e-3) for n in ROBOTS)
+    assert spin_until(ros, settled, 30)
     mount = RigMount(height=MOUNT["mount_height_m"], forward_offset=MOUNT["mount_forward_m"],
                      tilt=MOUNT["mount_tilt_rad"])
     merged = {**tfs, **static}
