@@ -1,5 +1,6 @@
 """create3_bridge over real DDS against the fake Create 3 (fake_create3): driving, clamping,
 a cliff and an odom stall handled the way create_driver handles a cliff and a feedback loss."""
+import math
 import time
 
 import pytest
@@ -255,3 +256,38 @@ def test_stamped_cmd_vel_drives_the_robot_and_the_deadman_still_stops_it(ros, st
     assert cmds and cmds[-1][1].linear.x == pytest.approx(0.2), bridge.log()
     silent = time.monotonic()
     assert spin_until(ros, lambda: any(t > silent and m.linear.x == 0.0 for t, m in cmds), 10), bridge.log()
+def test_bridge_publishes_the_base_frames_and_robot_named_diagnostics(ros, start_node, tmp_path):
+    """odom -> base_link from the robot's odometry and map -> odom from motion capture (map ->
+    base_link = the mocap pose) under the robot's prefix; diagnostics on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from tf2_msgs.msg import TFMessage
+
+    from dhc_ros_util.tf import TF_QOS, compose_planar, yaw_of
+    robot = start_node("dhc_fake_world", "fake_create3", "/r1", {"start_pose": "[0.0, 0.0, 0.0]"}, tmp_path)
+    bridge = start_node("dhc_create3_bridge", "create3_bridge", "/r1", {"frame_prefix": "r1/"}, tmp_path)
+    tfs, names = {}, set()
+    ros.create_subscription(TFMessage, "/tf", lambda m: tfs.update(
+        {(t.header.frame_id, t.child_frame_id): t for t in m.transforms}), TF_QOS)
+    ros.create_subscription(DiagnosticArray, "/diagnostics", lambda m: names.update(s.name for s in m.status), 10)
+    mocap = ros.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
+    x, y, yaw = 1.25, -0.75, 2.0
+
+    def play():
+        p = PoseStamped()
+        p.header.stamp, p.header.frame_id = ros.get_clock().now().to_msg(), "map"
+        p.pose.position.x, p.pose.position.y = x, y
+        p.pose.orientation.z, p.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        mocap.publish(p)
+    ros.create_timer(0.05, play)
+    keys = [("map", "r1/odom"), ("r1/odom", "r1/base_link")]
+    assert spin_until(ros, lambda: all(k in tfs for k in keys), 60), (sorted(tfs), bridge.log() + robot.log())
+
+    def planar(t):
+        return (t.transform.translation.x, t.transform.translation.y, yaw_of(t.transform.rotation))
+
+    def base_in_map():
+        return compose_planar(planar(tfs[keys[0]]), planar(tfs[keys[1]]))
+    spin_until(ros, lambda: math.dist(base_in_map()[:2], (x, y)) < 1e-3, 10)
+    assert base_in_map() == pytest.approx((x, y, yaw), abs=1e-3)
+    assert spin_until(ros, lambda: "r1/create3_bridge: iRobot Create 3" in names, 10), sorted(names)

@@ -12,6 +12,8 @@
     teammates: ['']
     # policy bundle directory (read-only)
     bundle_path: ''
+    # frame id of the positions in auction/state and auction/task (the motion-capture frame) (read-only)
+    map_frame: map
     # depot (start) position x in the map frame [m] (range [-1000.0, 1000.0]; read-only)
     start_x: 0.0
     # depot (start) position y in the map frame [m] (range [-1000.0, 1000.0]; read-only)

@@ -34,8 +34,12 @@
     odom_frame: odom
     # child frame id of odom (read-only)
     base_frame: base_link
-    # prefix of odom_frame and base_frame, e.g. 'r1/' (read-only)
+    # prefix of odom_frame and base_frame, e.g. 'r1/' (the team launcher sets '<robot>/') (read-only)
     frame_prefix: ''
+    # world frame id: parent of odom_frame (map -> odom from mocap/pose, on /tf) (read-only)
+    map_frame: map
+    # map -> odom is sent only while the last motion-capture pose is younger than this [s] (range [0.01, 60.0]; read-only)
+    mocap_tf_timeout_s: 1.0
     # false: cmd_vel is geometry_msgs/Twist; true: geometry_msgs/TwistStamped (Nav2's parameter of the same name) (read-only)
     enable_stamped_cmd_vel: false
     # configure and activate at start (read-only)

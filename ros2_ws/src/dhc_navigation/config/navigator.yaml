@@ -8,6 +8,8 @@
     robot_id: r1
     # policy bundle directory (read-only)
     bundle_path: ''
+    # frame id of task_status positions (the motion-capture frame) (read-only)
+    map_frame: map
     # names of the other robots (their task_status gives their positions) (read-only)
     teammates: ['']
     # control loop rate [Hz] (range [1.0, 200.0]; read-only)

@@ -48,5 +48,15 @@
     truth_wait_s: 1.0
     # continuous capture rate [Hz]; 0 = only on stereo/capture (range [0.0, 200.0]; read-only)
     rate_hz: 0.0
-    # frame id of the images (optical frame, mid-baseline) (read-only)
-    frame_id: stereo_optical
+    # prefix of every frame id below, e.g. 'r1/' (the team launcher sets '<robot>/') (read-only)
+    frame_prefix: ''
+    # robot body frame, parent of pan_frame (read-only)
+    base_frame: base_link
+    # frame turning with the pan servo (origin at the pan/tilt pivot) (read-only)
+    pan_frame: pan_link
+    # optical frame of the left camera: its images and camera_info (read-only)
+    left_frame: stereo_left_optical_frame
+    # optical frame of the right camera: its images and camera_info (read-only)
+    right_frame: stereo_right_optical_frame
+    # name of the pan joint in joint_states (base_frame -> pan_frame on /tf) (read-only)
+    pan_joint: pan_joint
