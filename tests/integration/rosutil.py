@@ -57,14 +57,15 @@ def spin_until(node, predicate, timeout_s, step_s=0.05):
     return predicate()
 
 
-def publish_rig_state(node, pose_pub, joint_pub, x, y, pan=0.0, joint_name="pan_joint"):
-    """Publish a mocap pose ``(x, y)`` m facing +x and the pan angle (rad), both stamped now;
-    returns the stamp (builtin_interfaces/Time)."""
+def publish_rig_state(node, pose_pub, joint_pub, x, y, pan=0.0, joint_name="pan_joint", frame_id="map"):
+    """Publish a mocap pose ``(x, y)`` m facing +x in ``frame_id`` and the pan angle (rad), both
+    stamped now; returns the stamp (builtin_interfaces/Time)."""
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
     now = node.get_clock().now().to_msg()
     p = PoseStamped()
     p.header.stamp = now
+    p.header.frame_id = frame_id
     p.pose.position.x, p.pose.position.y = x, y
     p.pose.orientation.w = 1.0
     pose_pub.publish(p)

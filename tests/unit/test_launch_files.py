@@ -175,6 +175,7 @@ def _check_node(node, spec, run_dir):
     want = run_relative_parameters(spec.parameters, run_dir)
     assert doc == {fq: {"ros__parameters": yaml.safe_load(yaml.safe_dump(want))}}
     assert kw["cwd"] == str(pathlib.Path(run_dir).resolve())
+    assert kw["remappings"] == [tuple(r) for r in spec.remappings]
 
 
 def test_team_launch_starts_what_the_launcher_starts(team_file, tmp_path, monkeypatch):
@@ -291,3 +292,20 @@ def test_launch_params_files_are_named_like_the_launchers(team_file, tmp_path, m
     written = pathlib.Path(node.kwargs["parameters"][0])
     assert written.relative_to(tmp_path / "b") == pathlib.Path("params/r1__triangulation_kf.yaml")
     assert written.read_text() == (tmp_path / "a" / "params" / "r1__triangulation_kf.yaml").read_text()
+
+
+def test_launch_files_remap_the_robots_mocap_topic(team_file, tmp_path, monkeypatch):
+    """A robot's team-file ``mocap_topic`` reaches every launch_ros Node as a remapping,
+    including the tools the launch files add themselves (recorder, markers)."""
+    doc = yaml.safe_load(team_file.read_text())
+    doc["bundle"] = str(team_file.parent / "bundle")
+    doc["parameters"] = []
+    doc["robots"][1]["mocap_topic"] = "/vrpn_mocap/tracker_2/pose"
+    path = tmp_path / "mocap.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    rule = ("/r2/mocap/pose", "/vrpn_mocap/tracker_2/pose")
+    nodes, _ = _run("team", monkeypatch, team_file=path, run_dir=tmp_path / "team", record="true")
+    assert {n.kwargs["executable"] for n in nodes} >= {"fake_world", "navigator", "bag_recorder", "mission_markers"}
+    assert all(n.kwargs["remappings"] == [rule] for n in nodes)
+    nodes, _ = _run("robot", monkeypatch, team_file=path, robot="r2", run_dir=tmp_path / "robot", record="true")
+    assert len(nodes) == 7 and all(n.kwargs["remappings"] == [rule] for n in nodes)

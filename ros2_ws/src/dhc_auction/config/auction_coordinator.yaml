@@ -29,3 +29,5 @@ auction_coordinator:
   step_period_s: 0.2
   # once this robot is ready, wait at most this long for every teammate to report ready before starting the auction [s]
   team_start_timeout_s: 60.0
+  # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning
+  mocap_frame_ids: [map, world]

@@ -39,7 +39,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
 from dhc_interfaces.msg import AuctionState, Bid, NavigationTask, TaskStatus
-from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
+from dhc_ros_util import DEFAULT_MOCAP_FRAME_IDS, LATCHED, RELIABLE, SENSOR, PoseFrameFilter, declare_parameters, run_node
 
 PARAMETERS = {
     "robot_id": ("r1", "this robot's name"),
@@ -58,6 +58,8 @@ PARAMETERS = {
     "step_period_s": (0.2, "motion step period [s]"),
     "team_start_timeout_s": (60.0, "once this robot is ready, wait at most this long for every teammate to "
                                    "report ready before starting the auction [s]"),
+    "mocap_frame_ids": (list(DEFAULT_MOCAP_FRAME_IDS), "frame ids of mocap/pose taken as the map frame (vrpn_mocap "
+                        "stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
 }
 
 _MODES = {"busy": NavigationTask.MODE_BUSY, "transit": NavigationTask.MODE_TRANSIT,
@@ -130,7 +132,8 @@ class AuctionCoordinator(Node):
         self.state_pub = self.create_publisher(AuctionState, "auction/state", RELIABLE)
         self.task_pub = self.create_publisher(NavigationTask, "auction/task", LATCHED)
         self.bid_pub = self.create_publisher(Bid, "auction/bids", RELIABLE)
-        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE)
+        self.pose_frames = PoseFrameFilter(self.get_logger(), self.p["mocap_frame_ids"])
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, SENSOR)
         self.create_subscription(TaskStatus, "task_status", self._on_status, RELIABLE)
         self.mates = [m for m in self.p["teammates"] if m]
         for mate in self.mates:
@@ -145,6 +148,8 @@ class AuctionCoordinator(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_pose(self, msg):
+        if not self.pose_frames.accept(msg):
+            return
         self.position = np.array([msg.pose.position.x, msg.pose.position.y])
 
     def _on_status(self, msg):

@@ -20,13 +20,14 @@ def params_file_path(run_dir, spec):
 
 def launch_nodes(specs, run_dir, node_class):
     """``node_class`` (launch_ros.actions.Node) actions of NodeSpecs, each with the params file
-    our launcher would write for it."""
+    and the remappings (e.g. a robot's ``mocap_topic``) our launcher gives it."""
     from .team import write_params_file
     nodes = []
     for spec in specs:
         pfile = write_params_file(spec, params_file_path(run_dir, spec), run_dir=run_dir)
         nodes.append(node_class(package=spec.package, executable=spec.executable, name=spec.name,
-                                namespace=spec.namespace, parameters=[str(pfile)], output="screen",
+                                namespace=spec.namespace, parameters=[str(pfile)],
+                                remappings=[tuple(r) for r in spec.remappings], output="screen",
                                 emulate_tty=True, cwd=str(pathlib.Path(run_dir).resolve())))
     return nodes
 

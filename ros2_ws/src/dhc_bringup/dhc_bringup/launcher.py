@@ -5,7 +5,8 @@ available from pip, so tests, CI and the demo use this launcher. It reads the sa
 team file (:mod:`dhc_bringup.team`) as the launch files in ``launch/``.
 
 Each node runs as ``<prefix>/lib/<package>/<executable> --ros-args -r __ns:=/<robot>
--r __node:=<name> --params-file <run_dir>/params/<robot>__<name>.yaml``; its output
+-r __node:=<name> --params-file <run_dir>/params/<robot>__<name>.yaml`` (plus ``-r from:=to``
+for each of its :attr:`~dhc_bringup.team.NodeSpec.remappings`, e.g. a robot's ``mocap_topic``); its output
 goes to ``<run_dir>/logs/<robot>__<name>.log``. A node that exits while the team is
 running is reported (log line and :attr:`Supervisor.deaths`); on Ctrl-C (SIGINT) or
 SIGTERM every node gets SIGINT, then SIGTERM, then SIGKILL after the grace periods.
@@ -92,6 +93,8 @@ class Supervisor:
         log_path = self.run_dir / "logs" / f"{pfile.stem}.log"
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.name}",
                "--params-file", str(pfile.resolve())]
+        for src, dst in spec.remappings:
+            cmd += ["-r", f"{src}:={dst}"]
         log = open(log_path, "ab")
         try:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

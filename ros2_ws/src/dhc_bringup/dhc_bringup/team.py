@@ -17,6 +17,7 @@ Example::
       - name: r1
         start_pose: [0.0, -1.2, 1.5708]   # x [m], y [m], yaw [rad] in the map frame
         base: create2                     # create2 (default) | create1 | create3
+        mocap_topic: /vrpn_mocap/r1/pose  # optional: the robot's motion-capture pose topic
         parameters:                       # per-node overrides
           triangulation_kf: {pixel_covariance: P_r1}
 
@@ -24,6 +25,14 @@ The robot base selects the driver node: ``create2`` and ``create1`` run ``create
 (serial Open Interface; its ``model`` parameter is set from the base), ``create3`` (also a
 TurtleBot 4) runs ``create3_bridge`` in its place, which talks to the robot's own ROS 2
 topics. The rest of the robot's nodes are the same for every base.
+
+``mocap_topic`` (optional, per robot) names the absolute topic that carries the robot's
+motion-capture pose (geometry_msgs/PoseStamped), e.g. vrpn_mocap's
+``/vrpn_mocap/<tracker>/pose``. Every node of the team then gets the remapping
+``/<robot>/mocap/pose:=<mocap_topic>`` (:attr:`NodeSpec.remappings`), so triangulation,
+navigation, the auction, the markers and the recorder read the mocap system's topic, and
+in fake-hardware runs the fake world publishes there. Without the key the pose topic is
+``/<robot>/mocap/pose``.
 """
 import copy
 import dataclasses
@@ -59,7 +68,9 @@ MANAGED_NODES = ("create_driver", "servo_driver")
 
 _TOP_KEYS = {"name", "scenario", "bundle", "use_fake_hardware", "parameters", "robots",
              "comm_range_m", "fake_world", "ros_domain_id", "record", "lifecycle_manager", "foxglove"}
-_ROBOT_KEYS = {"name", "start_pose", "parameters", "base"}
+_ROBOT_KEYS = {"name", "start_pose", "parameters", "base", "mocap_topic"}
+#: A fully qualified ROS topic name: /token/token..., tokens of [A-Za-z0-9_] not starting with a digit.
+_TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -80,6 +91,7 @@ class RobotSpec:
     parameters: dict           # node name -> {param: value}
     base: str = DEFAULT_BASE   # one of BASES
     base_given: bool = False   # the team file named the base (else the default)
+    mocap_topic: str | None = None   # absolute pose topic; None = /<name>/mocap/pose
 
     @property
     def base_node(self):
@@ -123,6 +135,7 @@ class NodeSpec:
     name: str
     namespace: str
     parameters: dict           # flat {param: value}
+    remappings: tuple = ()     # ((from, to), ...) topic remappings (-r from:=to)
 
 
 def _share_config_dir():
@@ -247,8 +260,16 @@ def load_team(path):
             raise TeamFileError(f"{field}.base", f"base {base} conflicts with create_driver.model {own_model}")
         if "base" not in r and model in ("create1", "create2"):
             base = model                     # old team files: the model parameter names the base
+        mocap = r.get("mocap_topic")
+        if mocap is not None:
+            if not isinstance(mocap, str) or not _TOPIC_RE.match(mocap) or "__" in mocap:
+                raise TeamFileError(f"{field}.mocap_topic", "must be an absolute topic name such as "
+                                    f"/vrpn_mocap/{name}/pose, got {mocap!r}")
+            clash = [o.name for o in robots if o.mocap_topic == mocap]
+            if clash:
+                raise TeamFileError(f"{field}.mocap_topic", f"{mocap} is already robot {clash[0]}'s mocap_topic")
         robots.append(RobotSpec(name, tuple(float(v) for v in pose), copy.deepcopy(params), base,
-                                "base" in r))
+                                "base" in r, mocap))
     return TeamSpec(path=path, name=str(doc.get("name", path.stem)), scenario=scenario,
                     bundle=bundle, use_fake_hardware=fake, parameter_files=pfiles,
                     robots=tuple(robots), comm_range_m=None if comm is None else float(comm),
@@ -354,7 +375,27 @@ def node_specs(team, bundle_path, run_dir, extra=None):
                               {"robot_names": names, "bundle_path": str(bundle_path)}))
         specs.append(NodeSpec("dhc_visualization", "foxglove_bridge", "foxglove_bridge", "/",
                               bridge_parameters(names, team.use_fake_hardware, **team.foxglove)))
-    return specs
+    return with_mocap_remappings(team, specs)
+
+
+def mocap_remappings(team):
+    """``((/<robot>/mocap/pose, mocap_topic), ...)`` of the robots with a ``mocap_topic``."""
+    return tuple((f"/{r.name}/mocap/pose", r.mocap_topic) for r in team.robots if r.mocap_topic)
+
+
+def with_mocap_remappings(team, specs):
+    """``specs`` with the team's mocap remappings (:func:`mocap_remappings`) added to every node.
+
+    An absolute rule ``/r1/mocap/pose:=/vrpn_mocap/r1/pose`` matches the node's topic
+    whatever its namespace (rcl matches the fully expanded name), so it is given to every
+    node: r1's own nodes (relative ``mocap/pose``), the world-level tools that read
+    ``/r1/mocap/pose``, and the fake world that publishes it.
+    """
+    rules = mocap_remappings(team)
+    if not rules:
+        return list(specs)
+    return [dataclasses.replace(s, remappings=tuple(s.remappings) + tuple(r for r in rules if r not in s.remappings))
+            for s in specs]
 
 
 def _mission_parameters(team, robot, exe, bundle_path, run_dir, names):

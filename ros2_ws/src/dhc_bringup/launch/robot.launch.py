@@ -90,6 +90,7 @@ def robot_specs(args):
         keep.append(team_mod.NodeSpec(RECORDER_NODE[0], RECORDER_NODE[1], RECORDER_NODE[1], f"/{robot}",
                                       recorder_parameters(run_dir, f"bag_{robot}", timestamp=True,
                                                           robot_names=[robot])))
+    keep = team_mod.with_mocap_remappings(team, keep)   # tools added here too
     return keep, run_dir
 
 

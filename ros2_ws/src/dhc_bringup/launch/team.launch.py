@@ -68,6 +68,7 @@ def team_specs(args):
         specs.append(team_mod.NodeSpec("dhc_visualization", "foxglove_bridge", "foxglove_bridge", "/",
                                        bridge_parameters(team.robot_names, team.use_fake_hardware, "0.0.0.0",
                                                          int(args["foxglove_port"]))))
+    specs = team_mod.with_mocap_remappings(team, specs)   # tools added here too
     return specs, run_dir
 
 

@@ -16,12 +16,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import CreateHazards
-from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
+from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node, sensor_qos
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: the robot is the fake world's fake Create 3 (same topics; nothing "
@@ -55,13 +55,9 @@ PARAMETERS = {
 
 
 def robot_qos(reliability, depth):
-    """QoS of the subscriptions to the robot (its publishers use SensorDataQoS().reliable())."""
-    if reliability not in ("best_effort", "reliable"):
-        raise ValueError(f"robot_qos_reliability: {reliability!r} is not best_effort or reliable")
-    return QoSProfile(depth=int(depth), history=HistoryPolicy.KEEP_LAST,
-                      reliability=(ReliabilityPolicy.BEST_EFFORT if reliability == "best_effort"
-                                   else ReliabilityPolicy.RELIABLE),
-                      durability=DurabilityPolicy.VOLATILE)
+    """QoS of the subscriptions to the robot (its publishers use SensorDataQoS().reliable());
+    :func:`dhc_ros_util.sensor_qos`."""
+    return sensor_qos(reliability, depth, "robot_qos_reliability")
 
 
 def yaw_of(q):

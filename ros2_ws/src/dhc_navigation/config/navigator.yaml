@@ -69,3 +69,5 @@ navigator:
   max_pose_age_s: 1.0
   # a waypoint not reached in this long (blocked, e.g. by a failed robot) is given up: observe from where the robot is and go on [s]
   waypoint_timeout_s: 15.0
+  # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning
+  mocap_frame_ids: [map, world]

@@ -48,7 +48,7 @@ from dhc_interfaces.msg import LandmarkEstimateArray, NavigationTask, TaskStatus
 from dhc_navigation.controller import (ControllerParams, DistanceCounter, PosePredictor, SettleTimer,
                                       WaypointController, wrap_angle)
 from dhc_navigation.path_planner import plan_path
-from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
+from dhc_ros_util import DEFAULT_MOCAP_FRAME_IDS, LATCHED, RELIABLE, SENSOR, PoseFrameFilter, declare_parameters, run_node
 
 PARAMETERS = {
     "robot_id": ("r1", "this robot's name"),
@@ -88,6 +88,8 @@ PARAMETERS = {
                             "stamp; a pose older than this stops the robot until a fresh one arrives [s]"),
     "waypoint_timeout_s": (15.0, "a waypoint not reached in this long (blocked, e.g. by a failed robot) "
                                  "is given up: observe from where the robot is and go on [s]"),
+    "mocap_frame_ids": (list(DEFAULT_MOCAP_FRAME_IDS), "frame ids of mocap/pose taken as the map frame (vrpn_mocap "
+                        "stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
 }
 
 
@@ -137,9 +139,10 @@ class Navigator(Node):
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", RELIABLE)
         self.pan_pub = self.create_publisher(Float64, "pan/command", RELIABLE)
         self.status_pub = self.create_publisher(TaskStatus, "task_status", RELIABLE)
-        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE, callback_group=cb)
+        self.pose_frames = PoseFrameFilter(self.get_logger(), self.p["mocap_frame_ids"])
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, SENSOR, callback_group=cb)
         self.create_subscription(NavigationTask, "auction/task", self._on_task, LATCHED, callback_group=control)
-        self.create_subscription(JointState, "joint_states", self._on_joints, RELIABLE, callback_group=cb)
+        self.create_subscription(JointState, "joint_states", self._on_joints, SENSOR, callback_group=cb)
         self.create_subscription(LandmarkEstimateArray, "landmarks/estimates", self._on_estimates, RELIABLE,
                                  callback_group=cb)
         for mate in self.p["teammates"]:
@@ -154,6 +157,8 @@ class Navigator(Node):
 
     # inputs -----------------------------------------------------------------------------
     def _on_pose(self, msg):
+        if not self.pose_frames.accept(msg):
+            return
         q = msg.pose.orientation
         yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
         self.pose = (msg.pose.position.x, msg.pose.position.y, yaw)

@@ -10,19 +10,9 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Latched: late joiners get the last message (tasks, bundles, ground truth).
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Reliable stream with a short queue (commands, status, estimates).
-RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: Sensor data: best effort is the ROS convention, but our images are few and must not be
-#: lost, so the stereo pair uses RELIABLE with depth 5.
-IMAGES = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
-
+from .pose_frames import DEFAULT_MOCAP_FRAME_IDS, PoseFrameFilter  # noqa: F401
+from .qos import IMAGES, LATCHED, RELIABILITIES, RELIABLE, SENSOR, sensor_qos  # noqa: F401
 
 #: Longest the executor shutdown plus the node's on_process_exit may take, s.
 TEARDOWN_BOUND_S = 8.0

@@ -28,7 +28,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, StereoObservation
-from dhc_ros_util import IMAGES, RELIABLE, declare_parameters, run_node
+from dhc_ros_util import (DEFAULT_MOCAP_FRAME_IDS, RELIABLE, SENSOR, PoseFrameFilter, declare_parameters, run_node,
+                          sensor_qos)
 from dhc_triangulation.estimator import (Rejected, StampedHistory, build_estimator, image_to_array,
                                          pan_from_joint_state, stamp_ns, yaw_of)
 
@@ -58,6 +59,9 @@ PARAMETERS = {
     "rig_still_max_yaw_rad": (0.02, "largest motion-capture yaw change allowed in the window [rad]"),
     "rig_still_max_pan_rad": (0.01, "largest pan-angle change allowed in the window [rad]"),
     "map_frame": ("map", "world frame id"),
+    "mocap_frame_ids": (list(DEFAULT_MOCAP_FRAME_IDS), "frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
+    "image_reliability": ("reliable", "QoS reliability of the image subscriptions: reliable (our stereo_driver; no frame "
+                          "of a pair is lost) or best_effort (matches best-effort camera drivers too)"),
     "pan_joint": ("pan_joint", "name of the pan joint in joint_states"),
     "input_wait_s": (1.0, "wait at most this long for the pose and pan angle at an image's stamp [s]"),
 }
@@ -84,14 +88,18 @@ class TriangulationKf(Node):
         self.latencies = collections.deque(maxlen=1000)
         self.obs_pub = self.create_publisher(StereoObservation, "landmarks/observations", RELIABLE)
         self.est_pub = self.create_publisher(LandmarkEstimateArray, "landmarks/estimates", RELIABLE)
-        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, RELIABLE)
-        self.create_subscription(JointState, "joint_states", self._on_joints, RELIABLE)
-        self.create_subscription(Image, "stereo/left/image_raw", lambda m: self._on_image(0, m), IMAGES)
-        self.create_subscription(Image, "stereo/right/image_raw", lambda m: self._on_image(1, m), IMAGES)
+        self.pose_frames = PoseFrameFilter(self.get_logger(), self.p["mocap_frame_ids"])
+        images = sensor_qos(self.p["image_reliability"], 5, "image_reliability")
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, SENSOR)
+        self.create_subscription(JointState, "joint_states", self._on_joints, SENSOR)
+        self.create_subscription(Image, "stereo/left/image_raw", lambda m: self._on_image(0, m), images)
+        self.create_subscription(Image, "stereo/right/image_raw", lambda m: self._on_image(1, m), images)
         self.create_timer(1.0, self._publish_estimates)
         self.create_timer(0.05, self._drain)
 
     def _on_pose(self, msg):
+        if not self.pose_frames.accept(msg):
+            return
         self.poses.add(stamp_ns(msg.header), (msg.pose.position.x, msg.pose.position.y,
                                                yaw_of(msg.pose.orientation)))
         self._drain()

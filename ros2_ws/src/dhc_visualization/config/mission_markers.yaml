@@ -19,3 +19,5 @@ mission_markers:
   path_max_points: 2000
   # show /fake_world/landmarks (ground truth of fake-hardware runs)
   show_truth: true
+  # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning
+  mocap_frame_ids: [map, world]

@@ -27,7 +27,7 @@ from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dhc_interfaces.msg import LandmarkEstimateArray, NavigationTask, TaskStatus
-from dhc_ros_util import LATCHED, RELIABLE, declare_parameters, run_node
+from dhc_ros_util import DEFAULT_MOCAP_FRAME_IDS, LATCHED, RELIABLE, SENSOR, PoseFrameFilter, declare_parameters, run_node
 from dhc_visualization import markers as mk
 from dhc_visualization.marker_geometry import PathRecorder
 
@@ -41,6 +41,8 @@ PARAMETERS = {
     "path_min_step_m": (0.01, "path points at least this far apart [m]"),
     "path_max_points": (2000, "path points kept per robot (older half thinned when full)"),
     "show_truth": (True, "show /fake_world/landmarks (ground truth of fake-hardware runs)"),
+    "mocap_frame_ids": (list(DEFAULT_MOCAP_FRAME_IDS), "frame ids of mocap/pose taken as the map frame (vrpn_mocap "
+                        "stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
 }
 
 _MODE_NAMES = {NavigationTask.MODE_BUSY: "busy", NavigationTask.MODE_TRANSIT: "transit",
@@ -60,6 +62,7 @@ class MissionMarkers(Node):
         if not (self.p["rate"] > 0 and math.isfinite(self.p["rate"])):
             raise ValueError(f"rate: must be a positive number of Hz, got {self.p['rate']!r}")
         self.frame = self.p["map_frame"]
+        self.pose_frames = PoseFrameFilter(self.get_logger(), self.p["mocap_frame_ids"])
         self.landmarks, self.clusters = self._load_bundle(self.p["bundle_path"])
         self.robots = []              # names, in colour order
         self.poses = {}               # robot -> (x, y, yaw)
@@ -102,7 +105,7 @@ class MissionMarkers(Node):
         self.robots.append(name)
         self.paths[name] = PathRecorder(self.p["path_min_step_m"], int(self.p["path_max_points"]))
         ns = f"/{name}"
-        self.create_subscription(PoseStamped, f"{ns}/mocap/pose", lambda m, r=name: self._on_pose(r, m), RELIABLE)
+        self.create_subscription(PoseStamped, f"{ns}/mocap/pose", lambda m, r=name: self._on_pose(r, m), SENSOR)
         self.create_subscription(LandmarkEstimateArray, f"{ns}/landmarks/estimates",
                                  lambda m, r=name: self._on_estimates(r, m), RELIABLE)
         self.create_subscription(TaskStatus, f"{ns}/task_status", lambda m, r=name: self.status.__setitem__(r, m),
@@ -122,6 +125,8 @@ class MissionMarkers(Node):
         self.get_logger().warning(text, throttle_duration_sec=5.0)
 
     def _on_pose(self, robot, msg):
+        if not self.pose_frames.accept(msg):
+            return
         p = msg.pose.position
         yaw = _yaw(msg.pose.orientation)
         if not all(math.isfinite(v) for v in (p.x, p.y, yaw)):
