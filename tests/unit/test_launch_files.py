@@ -306,6 +306,7 @@ def test_launch_files_remap_the_robots_mocap_topic(team_file, tmp_path, monkeypa
     rule = ("/r2/mocap/pose", "/vrpn_mocap/tracker_2/pose")
     nodes, _ = _run("team", monkeypatch, team_file=path, run_dir=tmp_path / "team", record="true")
     assert {n.kwargs["executable"] for n in nodes} >= {"fake_world", "navigator", "bag_recorder", "mission_markers"}
-    assert all(n.kwargs["remappings"] == [rule] for n in nodes)
+    assert all(n.kwargs["remappings"] == ([] if n.kwargs["executable"] == "bag_recorder" else [rule]) for n in nodes)
     nodes, _ = _run("robot", monkeypatch, team_file=path, robot="r2", run_dir=tmp_path / "robot", record="true")
-    assert len(nodes) == 7 and all(n.kwargs["remappings"] == [rule] for n in nodes)
+    assert len(nodes) == 7
+    assert all(n.kwargs["remappings"] == ([] if n.kwargs["executable"] == "bag_recorder" else [rule]) for n in nodes)

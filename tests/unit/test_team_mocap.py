@@ -30,7 +30,8 @@ def test_every_node_gets_the_mocap_remapping(tmp_path):
     # the world (publishes /r1/mocap/pose in fake runs), r1's and r2's nodes, recorder, markers, bridge
     assert {s.executable for s in specs} >= {"fake_world", "triangulation_kf", "navigator", "auction_coordinator",
                                              "bag_recorder", "mission_markers", "foxglove_bridge"}
-    assert all(s.remappings == (RULE,) for s in specs)
+    # the recorder records the graph's real names (the tracker topic), so it is not remapped
+    assert all(s.remappings == (() if s.executable == "bag_recorder" else (RULE,)) for s in specs)
     # applying twice adds nothing; a team without the key remaps nothing
     assert team_mod.with_mocap_remappings(team, specs) == specs
     plain = team_mod.load_team(write(tmp_path, dict(BASE, robots=[dict(BASE["robots"][0]) | {"mocap_topic": None},

@@ -30,8 +30,10 @@ topics. The rest of the robot's nodes are the same for every base.
 motion-capture pose (geometry_msgs/PoseStamped), e.g. vrpn_mocap's
 ``/vrpn_mocap/<tracker>/pose``. Every node of the team then gets the remapping
 ``/<robot>/mocap/pose:=<mocap_topic>`` (:attr:`NodeSpec.remappings`), so triangulation,
-navigation, the auction, the markers and the recorder read the mocap system's topic, and
-in fake-hardware runs the fake world publishes there. Without the key the pose topic is
+navigation, the auction and the markers read the mocap system's topic, and in
+fake-hardware runs the fake world publishes there. The bag recorder is not remapped: it
+records the tracker topic under its own name (replay it with
+``dhc-replay --pose /vrpn_mocap/<tracker>/pose``). Without the key the pose topic is
 ``/<robot>/mocap/pose``.
 """
 import copy
@@ -378,6 +380,10 @@ def node_specs(team, bundle_path, run_dir, extra=None):
     return with_mocap_remappings(team, specs)
 
 
+#: The node that gets no mocap remapping (:func:`with_mocap_remappings`).
+NOT_REMAPPED = "bag_recorder"
+
+
 def mocap_remappings(team):
     """``((/<robot>/mocap/pose, mocap_topic), ...)`` of the robots with a ``mocap_topic``."""
     return tuple((f"/{r.name}/mocap/pose", r.mocap_topic) for r in team.robots if r.mocap_topic)
@@ -389,12 +395,15 @@ def with_mocap_remappings(team, specs):
     An absolute rule ``/r1/mocap/pose:=/vrpn_mocap/r1/pose`` matches the node's topic
     whatever its namespace (rcl matches the fully expanded name), so it is given to every
     node: r1's own nodes (relative ``mocap/pose``), the world-level tools that read
-    ``/r1/mocap/pose``, and the fake world that publishes it.
+    ``/r1/mocap/pose``, and the fake world that publishes it. The bag recorder is the
+    exception: it records the graph's real topic names (the discovered tracker topic), so a
+    remapped ``/r1/mocap/pose`` would record the same messages twice under two names.
     """
     rules = mocap_remappings(team)
     if not rules:
         return list(specs)
-    return [dataclasses.replace(s, remappings=tuple(s.remappings) + tuple(r for r in rules if r not in s.remappings))
+    return [s if s.executable == NOT_REMAPPED else
+            dataclasses.replace(s, remappings=tuple(s.remappings) + tuple(r for r in rules if r not in s.remappings))
             for s in specs]
 
 
