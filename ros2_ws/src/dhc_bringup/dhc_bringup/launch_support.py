@@ -71,7 +71,8 @@ def params_files(spec, run_dir):
 
 def launch_nodes(specs, run_dir, node_class, composition="node"):
     """``node_class`` (launch_ros.actions.Node) actions of NodeSpecs, each with the same params
-    files as our launcher gives it (:func:`params_files`). With ``composition="robot"`` each
+    files (:func:`params_files`) and remappings (e.g. a robot's ``mocap_topic``) as our
+    launcher gives it. With ``composition="robot"`` each
     robot's nodes become one ``robot_container`` action (no ``name``: a ``__node`` remap would
     rename every node in it), given every member's params files, as
     :class:`dhc_bringup.launcher.Supervisor` starts it."""
@@ -80,14 +81,16 @@ def launch_nodes(specs, run_dir, node_class, composition="node"):
     cwd = str(pathlib.Path(run_dir).resolve())
     for proc, members in process_groups(specs, composition):
         files = [str(f) for m in members for f in params_files(m, run_dir)]
+        remaps = list(dict.fromkeys(tuple(r) for m in members for r in m.remappings))
         if members == [proc]:
             nodes.append(node_class(package=proc.package, executable=proc.executable, name=proc.name,
-                                    namespace=proc.namespace, parameters=files, output="screen",
-                                    emulate_tty=True, cwd=cwd))
+                                    namespace=proc.namespace, parameters=files, remappings=remaps,
+                                    output="screen", emulate_tty=True, cwd=cwd))
         else:
             args = [a for m in members for a in ("--node", m.executable)]
             nodes.append(node_class(package=proc.package, executable=proc.executable, namespace=proc.namespace,
-                                    arguments=args, parameters=files, output="screen", emulate_tty=True, cwd=cwd))
+                                    arguments=args, parameters=files, remappings=remaps, output="screen",
+                                    emulate_tty=True, cwd=cwd))
     return nodes
 
 

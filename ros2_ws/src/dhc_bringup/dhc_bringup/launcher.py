@@ -7,7 +7,8 @@ team file (:mod:`dhc_bringup.team`) as the launch files in ``launch/``.
 Each node runs as ``<prefix>/lib/<package>/<executable> --ros-args -r __ns:=/<robot>
 -r __node:=<name> --params-file <share>/<package>/config/<name>.yaml --params-file
 <run_dir>/params/<robot>__<name>.yaml`` (the package's shipped defaults, then the team's
-values: :func:`dhc_bringup.launch_support.params_files`); its output
+values: :func:`dhc_bringup.launch_support.params_files`; plus ``-r from:=to`` for each of
+its :attr:`~dhc_bringup.team.NodeSpec.remappings`, e.g. a robot's ``mocap_topic``); its output
 goes to ``<run_dir>/logs/<robot>__<name>.log``. A node that exits while the team is
 running is reported (log line and :attr:`Supervisor.deaths`); on Ctrl-C (SIGINT) or
 SIGTERM every node gets SIGINT, then SIGTERM, then SIGKILL after the grace periods.
@@ -117,11 +118,13 @@ class Supervisor:
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.name}"]
         for f in files:
             cmd += ["--params-file", str(f)]
+        for src, dst in spec.remappings:
+            cmd += ["-r", f"{src}:={dst}"]
         return self._popen(spec, cmd, self.run_dir / "logs" / f"{files[-1].stem}.log")
 
     def _spawn_container(self, spec, members, exe):
-        """One process for ``members`` (one robot's nodes): the global ``__ns`` remap and
-        every member's params files; no ``__node`` remap (it would rename every node)."""
+        """One process for ``members`` (one robot's nodes): the global ``__ns`` remap, every
+        member's params files and remappings; no ``__node`` remap (it would rename every node)."""
         cmd = [str(exe)]
         for m in members:
             cmd += ["--node", m.executable]
@@ -129,6 +132,8 @@ class Supervisor:
         for m in members:
             for f in launch_support.params_files(m, self.run_dir):
                 cmd += ["--params-file", str(f)]
+        for src, dst in dict.fromkeys(tuple(r) for m in members for r in m.remappings):
+            cmd += ["-r", f"{src}:={dst}"]
         log_path = self.run_dir / "logs" / f"{launch_support.params_file_path(self.run_dir, spec).stem}.log"
         node = self._popen(spec, cmd, log_path)
         node.members = tuple(members)

@@ -10,28 +10,10 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Latched: late joiners get the last message (tasks, bundles, ground truth).
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Reliable stream with a short queue (commands, status, estimates).
-RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: Recorded sensor streams that a replay must see whole (motion-capture pose, joint states):
-#: reliable, with a history of 100 samples (2 s at 50 Hz) at the publisher and the
-#: subscriber. With the depth of :data:`RELIABLE` (10), a subscriber whose executor stalls
-#: for 0.2 s under load loses samples (the reader history overwrites them), and so does a
-#: slow reliable reader when the writer's history overwrites unacknowledged ones: the
-#: triangulation node then used a pose 105 ms older than the image where the bag held a
-#: newer one, and the recorder missed samples the node had (replays differing by 1-3 mm).
-SENSOR_STREAM = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
-#: Sensor data: best effort is the ROS convention, but our images are few and must not be
-#: lost, so the stereo pair uses RELIABLE with depth 5.
-IMAGES = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
-
+from .pose_frames import DEFAULT_MOCAP_FRAME_IDS, PoseFrameFilter  # noqa: F401
+from .qos import (IMAGES, LATCHED, RELIABILITIES, RELIABLE, SENSOR, SENSOR_BUFFERED, SENSOR_STREAM,  # noqa: F401
+                  sensor_qos)
 
 #: Longest the executor shutdown plus the node's on_process_exit may take, s.
 TEARDOWN_BOUND_S = 8.0
