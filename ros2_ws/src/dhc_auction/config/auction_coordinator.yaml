@@ -34,3 +34,5 @@
     step_period_s: 0.2
     # once this robot is ready, wait at most this long for every teammate to report ready before starting the auction [s] (range [0.0, 3600.0]; read-only)
     team_start_timeout_s: 60.0
+    # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning (read-only)
+    mocap_frame_ids: [map, world]

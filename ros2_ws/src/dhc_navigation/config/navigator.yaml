@@ -78,3 +78,5 @@
     enable_stamped_cmd_vel: false
     # frame id of a stamped cmd_vel (read-only)
     base_frame: base_link
+    # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning (read-only)
+    mocap_frame_ids: [map, world]

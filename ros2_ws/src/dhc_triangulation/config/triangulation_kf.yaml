@@ -54,6 +54,10 @@
     rig_still_max_pan_rad: 0.01
     # world frame id (read-only)
     map_frame: map
+    # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning (read-only)
+    mocap_frame_ids: [map, world]
+    # QoS reliability of the image subscriptions: reliable (our stereo_driver; no frame of a pair is lost) or best_effort (matches best-effort camera drivers too) (read-only)
+    image_reliability: reliable
     # name of the pan joint in joint_states (read-only)
     pan_joint: pan_joint
     # wait at most this long for the pose and pan angle at an image's stamp [s] (range [0.0, 60.0]; runtime set applied)

@@ -22,3 +22,5 @@
     path_max_points: 2000
     # show /fake_world/landmarks (ground truth of fake-hardware runs) (read-only)
     show_truth: true
+    # frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning (read-only)
+    mocap_frame_ids: [map, world]
