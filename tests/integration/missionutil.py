@@ -97,3 +97,54 @@ def wheel_drop_mid_mission(team_path, robot, driver_node, run_dir):
         rclpy.shutdown()
         codes = sup.stop()
     return WheelDropRun(hz, drift, alive, log, codes)
+
+
+def replay_every_robot(run_dir, robots):
+    """Replay every robot of a finished run's bag (images mode, ``dhc-replay``'s engine) and
+    write the outcome to ``RUN_DIR/replay.json``; returns ``{robot: outcome}``.
+
+    An outcome holds ``matches`` (the last recorded estimates reproduced within 1e-9),
+    ``max_mean_diff_m``, ``pairs``, ``fused``, ``pair_differences`` (each named pair and
+    why), ``unexplained`` (landmarks whose estimate differs while no named pair involves
+    their colour) and ``skipped`` (why a robot could not be replayed: nothing recorded).
+    """
+    from dhc_hardware.errors import HardwareConfigError
+    from dhc_replay.engine import read_bag, replay_bag
+    bag = run_dir / "bag"
+    source = read_bag(bag)
+    out = {}
+    for robot in robots:
+        try:
+            res = replay_bag(bag, robot=robot, run_dir=run_dir, source=source)
+        except HardwareConfigError as exc:
+            if "no image pairs or observations" not in str(exc):
+                raise
+            out[robot] = {"skipped": str(exc)}         # e.g. killed before its first capture
+            continue
+        d = res.differences() or {}
+        named = {c for p in res.pair_differences for c in p["replayed"] + p["recorded"]}
+        unexplained = []
+        for lid, mine in res.estimates.items():
+            theirs = (res.recorded or {}).get(lid)
+            if theirs is None:
+                continue
+            differs = (max(abs(a - b) for a, b in zip(mine["mean"], theirs["mean"])) > 1e-9
+                       or mine["n_observations"] != theirs["n_observations"])
+            if differs and mine["color"] not in named:
+                unexplained.append(lid)
+        out[robot] = {"matches": res.matches_recorded(), "max_mean_diff_m": d.get("max_mean_diff_m"),
+                      "pairs": res.pairs, "fused": res.fused, "pair_differences": res.pair_differences,
+                      "unexplained": unexplained, "warnings": res.warnings}
+    (run_dir / "replay.json").write_text(json.dumps(out, indent=1))
+    return out
+
+
+def check_replays(out):
+    """Every replayed robot reproduces its recorded estimates, or every landmark that differs
+    is named by a pair difference with a reason (issue 16: 'the replay says which pair and why')."""
+    for robot, o in out.items():
+        if "skipped" in o:
+            continue
+        assert o["matches"] or (o["pair_differences"] and not o["unexplained"]), (robot, o)
+        for p in o["pair_differences"]:
+            assert p["reason"], (robot, p)

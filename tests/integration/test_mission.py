@@ -5,7 +5,8 @@ import subprocess
 import pytest
 import yaml
 
-from missionutil import LAB_TEAM as TEAM, NEES_999, mission_command, run_mission, team_file, wheel_drop_mid_mission
+from missionutil import (LAB_TEAM as TEAM, NEES_999, check_replays, mission_command, replay_every_robot, run_mission,
+                         team_file, wheel_drop_mid_mission)
 
 
 @pytest.mark.slow
@@ -30,6 +31,7 @@ def test_full_mission_on_fake_hardware(ros_domain, tmp_path):
     for png in ("paths.png", "error_vs_observations.png"):
         assert (tmp_path / "run" / png).stat().st_size > 10_000
     assert "mean error" in proc.stdout and "cluster 0" in proc.stdout
+    check_replays(replay_every_robot(tmp_path / "run", ["r1", "r2"]))
 
 
 @pytest.mark.slow
@@ -42,6 +44,7 @@ def test_robot_failure_other_robot_finishes(ros_domain, tmp_path):
     assert any("r1" in c["sensed_by"] and "r2" not in c["sensed_by"] for c in s["clusters"])
     assert {d["node"].split("/")[1] for d in s["node_deaths"]} == {"r2"}
     assert {k: v for k, v in s["exit_codes"].items() if v != 0 and not k.startswith("/r2/")} == {}
+    check_replays(replay_every_robot(tmp_path / "run", ["r1", "r2"]))
 
 
 def test_tampered_bundle_refuses_to_start(ros_domain, tmp_path):

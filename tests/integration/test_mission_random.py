@@ -9,7 +9,7 @@ the 99.9 % chi-square quantile (3 dof).
 import pytest
 import yaml
 
-from missionutil import NEES_999, run_mission
+from missionutil import NEES_999, check_replays, replay_every_robot, run_mission
 
 #: (robots, balls, room W, room H, clusters, layout seed, world seed)
 #: Known failure, left out: with 7 balls (the purple one added) in a 3.6 m x 3.0 m room
@@ -74,6 +74,7 @@ def test_random_layout_mission(ros_domain, tmp_path, robots, balls, w, h, cluste
     assert s["node_deaths"] == []
     assert set(s["distance_per_robot_m"]) == {f"r{k + 1}" for k in range(robots)}
     assert s["total_distance_m"] > 0.5
+    check_replays(replay_every_robot(tmp_path / "run", sorted(s["distance_per_robot_m"])))
 
 
 @pytest.mark.slow
@@ -95,3 +96,4 @@ def test_robot_killed_while_busy_with_more_clusters_than_robots(ros_domain, tmp_
     assert {d["node"].split("/")[1] for d in s["node_deaths"]} == {"r2"}
     check_estimates(s)
     assert {k: v for k, v in s["exit_codes"].items() if v != 0 and not k.startswith("/r2/")} == {}
+    check_replays(replay_every_robot(tmp_path / "run", sorted(s["distance_per_robot_m"])))

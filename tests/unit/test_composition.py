@@ -84,8 +84,9 @@ def test_supervisor_starts_one_container_per_robot(tmp_path, monkeypatch):
     ros = cmd[cmd.index("--ros-args"):]
     assert ros[:3] == ["--ros-args", "-r", "__ns:=/r1"] and not any(a.startswith("__node:=") for a in ros)
     files = [ros[i + 1] for i, a in enumerate(ros) if a == "--params-file"]
-    assert [f.rsplit("/", 1)[1] for f in files] == [f"r1__{n}.yaml" for n in nodes]
-    nav = yaml.safe_load(open(files[nodes.index("navigator")]))
+    # each node's shipped defaults, then its run file (launch_support.params_files)
+    assert [f.rsplit("/", 1)[1] for f in files] == [x for n in nodes for x in (f"{n}.yaml", f"r1__{n}.yaml")]
+    nav = yaml.safe_load(open(files[2 * nodes.index("navigator") + 1]))
     assert nav["/r1/navigator"]["ros__parameters"]["teammates"] == ["r2"]
     assert kw["cwd"] == str(run) and (run / "logs" / "r1__robot_container.log").exists()
     assert [m.executable for m in sup.nodes[1].members] == nodes
@@ -148,7 +149,8 @@ def test_launch_support_builds_a_container_action(tmp_path, monkeypatch):
     (kw,) = made
     assert kw["executable"] == "robot_container" and kw["namespace"] == "/r2" and "name" not in kw
     assert kw["arguments"][::2] == ["--node"] * len(specs)
-    assert [p.rsplit("/", 1)[1] for p in kw["parameters"]] == [f"r2__{s.name}.yaml" for s in specs]
+    assert [p.rsplit("/", 1)[1] for p in kw["parameters"]] == [x for s in specs
+                                                               for x in (f"{s.name}.yaml", f"r2__{s.name}.yaml")]
     made.clear()
     launch_support.launch_nodes(specs, tmp_path / "run", node_class)
     assert [k["name"] for k in made] == [s.name for s in specs]

@@ -15,6 +15,12 @@ def test_defaults_are_the_nodes_parameter_table():
     assert node_parameter_defaults() == {k: v[0] for k, v in PARAMETERS.items()}
 
 
+def test_the_nodes_mocap_frames_are_the_shared_default():
+    """The table holds a literal (read from the source), equal to the shared default."""
+    from dhc_ros_util import DEFAULT_MOCAP_FRAME_IDS
+    assert node_parameter_defaults()["mocap_frame_ids"] == list(DEFAULT_MOCAP_FRAME_IDS)
+
+
 def test_defaults_of_a_module_without_a_table(tmp_path, monkeypatch):
     (tmp_path / "no_table_mod.py").write_text("PARAMETERS = dict(a=1)\n")
     monkeypatch.syspath_prepend(str(tmp_path))

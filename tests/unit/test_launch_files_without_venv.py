@@ -160,7 +160,9 @@ def _check(out, want, run_dir):
     got = [(n["package"], n["executable"], n["name"], n["namespace"]) for n in out["nodes"]]
     assert got == [(s.package, s.executable, s.name, s.namespace) for s in want]
     for n in out["nodes"]:
-        (pfile,) = n["parameters"]
+        defaults, pfile = n["parameters"]           # the package's shipped defaults, then the run's file
+        assert pathlib.Path(defaults) == INSTALL / n["package"] / "share" / n["package"] / "config" / \
+            f"{n['executable']}.yaml"
         assert pathlib.Path(pfile).is_file() and pathlib.Path(pfile).parent == run_dir.resolve() / "params"
         assert (INSTALL / n["package"] / "lib" / n["package"] / n["executable"]).is_file()
     loaded = {m.split(".")[0] for m in out["modules"]}

@@ -144,8 +144,21 @@ class _ReplayPort:
 def test_status_packets_are_accepted_by_dynamixel_sdk(dxl_id, error, params):
     wire = p.encode_status(dxl_id, error, params)
     rx, result = SDK.rxPacket(_ReplayPort(wire), False)
-    assert result == COMM_SUCCESS
-    assert rx[4] == dxl_id and rx[8] == error and bytes(rx[9:9 + len(params)]) == params
+    assert result == COMM_SUCCESS                      # header, length and CRC accepted
+    assert rx[4] == dxl_id and rx[8] == error
+    if b"\xff\xff\xfd" not in params:
+        assert bytes(rx[9:9 + len(params)]) == params
+    else:
+        # dynamixel-sdk 4.1.0 removes stuffing in place and mis-decodes overlapping patterns
+        # (params FF FF FD FF FD FD came back as FF FF FD FF FD 2A): stuffed packets are
+        # checked against the specification instead (every FF FF FD of the instruction and
+        # parameter field is followed by an added FD, and removing those gives the params)
+        field = wire[7:-2]                              # instruction, error, stuffed parameters
+        assert p.unstuff(field) == bytes([wire[7], error]) + params
+        i = field.find(b"\xff\xff\xfd")
+        while i >= 0:
+            assert field[i + 3:i + 4] == b"\xfd"
+            i = field.find(b"\xff\xff\xfd", i + 4)
 
 
 @settings(max_examples=500, deadline=None)

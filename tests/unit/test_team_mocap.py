@@ -77,7 +77,9 @@ def test_launcher_passes_the_remapping_on_the_command_line(tmp_path, monkeypatch
     assert argv[:5] == ["--ros-args", "-r", "__ns:=/r1", "-r", "__node:=navigator"]
     i = argv.index("-r", 5)
     assert argv[i + 1] == "/r1/mocap/pose:=/vrpn_mocap/tracker_1/pose"
-    assert argv[argv.index("--params-file") + 1].endswith(os.path.join("params", "r1__navigator.yaml"))
+    files = [argv[k + 1] for k, a in enumerate(argv) if a == "--params-file"]
+    assert files[0].endswith(os.path.join("config", "navigator.yaml"))           # shipped defaults
+    assert files[1].endswith(os.path.join("params", "r1__navigator.yaml"))       # the run's values
 
 
 def test_rcl_parses_the_rule_and_resolves_the_pose_topic_to_the_tracker(ros_domain):

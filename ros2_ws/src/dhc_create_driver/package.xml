@@ -7,7 +7,6 @@
   <maintainer email="dhc-maintainers@example.com">dhc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

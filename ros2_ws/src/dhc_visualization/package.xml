@@ -14,6 +14,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>dhc_interfaces</exec_depend>
   <exec_depend>dhc_recorder</exec_depend>
   <exec_depend>dhc_ros_util</exec_depend>

@@ -213,9 +213,29 @@ class _Pacer:
             self.sleep(delay)
 
 
+@dataclasses.dataclass(frozen=True)
+class BagSource:
+    """A bag read once: its reader (schemas, damage) and its messages by topic."""
+
+    reader: object
+    by_topic: dict
+
+
+def read_bag(bag):
+    """Read ``bag`` (directory or storage file) once, for one or several :func:`replay_bag` calls.
+
+    Raises
+    ------
+    BagFormatError
+        No such bag / no storage file.
+    """
+    reader = BagReader(bag)
+    return BagSource(reader, collect(reader))
+
+
 def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, rate="max",
                observations_only=False, pose_lookup="stamp", sleep=time.sleep, namespace=None,
-               topic_map=None, pan_joint=None, run_dir=None, camera="auto"):
+               topic_map=None, pan_joint=None, run_dir=None, camera="auto", source=None):
     """Replay one robot of a bag through its LandmarkEstimator.
 
     Parameters
@@ -252,6 +272,9 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
     camera : {"auto", "params", "bag"}
         Camera of the images: ``auto`` = the parameters' calibration when a params file or
         ``calibration_dir`` gives one, else the bag's ``camera_info``; ``params``; ``bag``.
+    source : BagSource, optional
+        The bag already read (:func:`read_bag`), to replay several robots of one bag
+        without reading it again; ``messages_read`` and ``damage`` are then the whole bag's.
 
     Returns
     -------
@@ -270,8 +293,9 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
         raise HardwareConfigError(f"camera: {camera!r} is not 'auto', 'params' or 'bag'")
     pacer = _Pacer(rate, sleep)
     t_start = time.perf_counter()
-    reader = BagReader(bag)
-    by_topic = collect(reader)
+    if source is None:
+        source = read_bag(bag)
+    reader, by_topic = source.reader, source.by_topic
     sel = select_robot(by_topic, robot, namespace, topic_map)
     kinds = sel.kinds
     has_images = bool(kinds.get("left")) and bool(kinds.get("right"))

@@ -28,8 +28,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, StereoObservation
-from dhc_ros_util import (DEFAULT_MOCAP_FRAME_IDS, RELIABLE, SENSOR_BUFFERED, PoseFrameFilter, declare_parameters,
-                          run_node, sensor_qos)
+from dhc_ros_util import RELIABLE, SENSOR_BUFFERED, PoseFrameFilter, declare_parameters, run_node, sensor_qos
 from dhc_triangulation.estimator import (Rejected, StampedHistory, build_estimator, image_to_array,
                                          pan_from_joint_state, stamp_ns, yaw_of)
 
@@ -69,7 +68,8 @@ PARAMETERS = {
     "rig_still_max_pan_rad": (0.01, "largest pan-angle change allowed in the window [rad]",
                               {"range": (0.0, 3.141592653589793)}),
     "map_frame": ("map", "world frame id"),
-    "mocap_frame_ids": (list(DEFAULT_MOCAP_FRAME_IDS), "frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
+    # a literal (dhc-replay reads this table from the source): dhc_ros_util.DEFAULT_MOCAP_FRAME_IDS
+    "mocap_frame_ids": (["map", "world"], "frame ids of mocap/pose taken as the map frame (vrpn_mocap stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
     "image_reliability": ("reliable", "QoS reliability of the image subscriptions: reliable (our stereo_driver; no frame "
                           "of a pair is lost) or best_effort (matches best-effort camera drivers too)"),
     "pan_joint": ("pan_joint", "name of the pan joint in joint_states"),
