@@ -57,6 +57,22 @@ def spin_until(node, predicate, timeout_s, step_s=0.05):
     return predicate()
 
 
+def publish_stereo_pair(node, pubs, left, right):
+    """Publish BGR arrays ``left``, ``right`` (H, W, 3) as bgr8 Images with one stamp (now)
+    on ``pubs`` = (left publisher, right publisher); returns the stamp."""
+    import numpy as np
+    from sensor_msgs.msg import Image
+    stamp = node.get_clock().now().to_msg()
+    for pub, img in zip(pubs, (left, right)):
+        m = Image()
+        m.header.stamp = stamp
+        m.height, m.width = img.shape[:2]
+        m.encoding, m.step = "bgr8", img.shape[1] * 3
+        m.data = np.ascontiguousarray(img).tobytes()
+        pub.publish(m)
+    return stamp
+
+
 def publish_rig_state(node, pose_pub, joint_pub, x, y, pan=0.0, joint_name="pan_joint", frame_id="map"):
     """Publish a mocap pose ``(x, y)`` m facing +x in ``frame_id`` and the pan angle (rad), both
     stamped now; returns the stamp (builtin_interfaces/Time)."""

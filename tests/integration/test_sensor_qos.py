@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from rosutil import spin_until
+from rosutil import publish_stereo_pair, spin_until
 
 KINDS = ("best_effort", "reliable")
 
@@ -164,14 +164,7 @@ def test_triangulation_pose_joint_states_and_images(ros, start_node, tmp_path, l
             state()
             spin_until(ros, lambda: False, 0.05)
         n = len(obs)
-        stamp = ros.get_clock().now().to_msg()
-        for pub, img in zip(img_pubs, (left, right)):
-            m = Image()
-            m.header.stamp = stamp
-            m.height, m.width = img.shape[:2]
-            m.encoding, m.step = "bgr8", img.shape[1] * 3
-            m.data = np.ascontiguousarray(img).tobytes()
-            pub.publish(m)
+        publish_stereo_pair(ros, img_pubs, left, right)
 
         def fused():
             state()

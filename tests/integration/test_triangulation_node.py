@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rosutil import NodeProcess, publish_rig_state, spin_until
+from rosutil import NodeProcess, publish_rig_state, publish_stereo_pair, spin_until
 
 
 @pytest.fixture(scope="module")
@@ -53,14 +53,7 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
             publish_rig_state(node, pose_pub, js_pub, x, y)
 
         def publish_pair(a, b):
-            stamp = node.get_clock().now().to_msg()
-            for pub, img in zip(img_pubs, (a, b)):
-                m = Image()
-                m.header.stamp = stamp
-                m.height, m.width = img.shape[:2]
-                m.encoding, m.step = "bgr8", img.shape[1] * 3
-                m.data = np.ascontiguousarray(img).tobytes()
-                pub.publish(m)
+            publish_stereo_pair(node, img_pubs, a, b)
 
         for _ in range(10):
             publish_state()

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rosutil import spin_until
+from rosutil import publish_stereo_pair, spin_until
 from test_sensor_qos import joint_msg, latched, pose_msg, publisher_qos, red_position, render_pair
 
 TRACKER = "/vrpn_mocap/tracker_r1/pose"
@@ -106,14 +106,7 @@ def test_fake_vrpn_mocap_drives_triangulation_navigation_and_the_auction(ros, gr
     for _ in range(8):                           # still for longer than rig_still_window_s
         stream("world", x, y)
         spin_until(ros, lambda: False, 0.05)
-    stamp = ros.get_clock().now().to_msg()
-    for pub, img in zip(images, (left, right)):
-        m = Image()
-        m.header.stamp = stamp
-        m.height, m.width = img.shape[:2]
-        m.encoding, m.step = "bgr8", img.shape[1] * 3
-        m.data = np.ascontiguousarray(img).tobytes()
-        pub.publish(m)
+    publish_stereo_pair(ros, images, left, right)
 
     def observed():
         stream("world", x, y)
