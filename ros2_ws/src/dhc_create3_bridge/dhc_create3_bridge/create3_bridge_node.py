@@ -18,7 +18,7 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
@@ -26,6 +26,7 @@ from std_srvs.srv import Trigger
 from dhc_interfaces.msg import CreateHazards
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node, sensor_qos
 from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
+from dhc_ros_util.base_driver import BaseDriverNode
 from dhc_ros_util.tf import BaseFrames
 
 PARAMETERS = {
@@ -80,7 +81,7 @@ def yaw_of(q):
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-class Create3BridgeNode(LifecycleNode):
+class Create3BridgeNode(BaseDriverNode):
     """Lifecycle wrapper of :class:`dhc_hardware.create3.base.Create3Base`."""
 
     def __init__(self):
@@ -91,9 +92,6 @@ class Create3BridgeNode(LifecycleNode):
         except ImportError as exc:
             raise RuntimeError("irobot_create_msgs is not installed: build ros2_ws (its subset) or install "
                                f"ros-jazzy-irobot-create-msgs ({exc})") from None
-        self.active = False
-        self.base = None
-        self._timers = []
         self._last_reason = ""
         ns = self.p["robot_namespace"].rstrip("/") or "create3"
         self.robot_ns = ns
@@ -146,35 +144,9 @@ class Create3BridgeNode(LifecycleNode):
         self.get_logger().info(f"Create 3 topics under {self.robot_ns!r} (relative to {self.get_namespace()})")
         return TransitionCallbackReturn.SUCCESS
 
-    def on_activate(self, state):
-        if not self._timers:
-            self._timers = [self.create_timer(1.0 / float(self.p["tick_rate_hz"]), self._tick),
-                            self.create_timer(0.1, self._publish_hazards),
-                            self.create_timer(1.0, self._publish_diagnostics)]
-        self.active = True
-        return super().on_activate(state)
-
-    def on_deactivate(self, state):
-        self.active = False
-        if self.base is not None:
-            self.base.set_velocity(0.0, 0.0)
-        return super().on_deactivate(state)
-
-    def on_cleanup(self, state):
-        self._close()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state):
-        self._close()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_process_exit(self):
-        self._close()
-
-    def _close(self):
-        if self.base is not None:
-            self.base.close()
-            self.base = None
+    def timer_specs(self):
+        return [(1.0 / float(self.p["tick_rate_hz"]), self._tick), (0.1, self._publish_hazards),
+                (1.0, self._publish_diagnostics)]
 
     # robot side --------------------------------------------------------------------------
     def _send(self, v, w):

@@ -16,13 +16,14 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.lifecycle import TransitionCallbackReturn
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import CreateHazards
 from dhc_ros_util import RELIABLE, declare_parameters, diagnostics_status, lifecycle_autostart, run_node
 from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
+from dhc_ros_util.base_driver import BaseDriverNode
 from dhc_ros_util.tf import BaseFrames
 
 PARAMETERS = {
@@ -60,15 +61,12 @@ PARAMETERS = {
 }
 
 
-class CreateDriverNode(LifecycleNode):
+class CreateDriverNode(BaseDriverNode):
     """Lifecycle wrapper of :class:`dhc_hardware.create.driver.CreateDriver`."""
 
     def __init__(self):
         super().__init__("create_driver")
         self.p = declare_parameters(self, PARAMETERS, apply=self._apply_parameters)
-        self.active = False                     # lifecycle state "active": commands are executed
-        self.driver = None
-        self._timers = []
         self._last_hazard = None
         self._clamp_reported = 0
         self.odom_pub = self.create_lifecycle_publisher(Odometry, "odom", RELIABLE)
@@ -86,7 +84,7 @@ class CreateDriverNode(LifecycleNode):
 
     def _apply_parameters(self, changes):
         """Runtime set of dynamic parameters: re-applied to the running driver (configure reads ``self.p``)."""
-        driver = self.driver
+        driver = self.base
         if driver is not None:
             driver.reconfigure(**changes)       # HardwareConfigError (a ValueError) refuses the set
 
@@ -95,45 +93,17 @@ class CreateDriverNode(LifecycleNode):
         from dhc_hardware.errors import HardwareError
         from dhc_hardware.factory import open_create_driver
         try:
-            self.driver = open_create_driver(self.p)
+            self.base = open_create_driver(self.p)
         except HardwareError as exc:
             self.get_logger().error(f"cannot configure the Create driver: {exc}")
             return TransitionCallbackReturn.FAILURE
-        if not self.driver.wait_connected(3.0):
+        if not self.base.wait_connected(3.0):
             self.get_logger().warning(f"Create on {self.p['port']} not answering yet; the driver keeps retrying")
         return TransitionCallbackReturn.SUCCESS
 
-    def on_activate(self, state):
-        # the timers are created once and idle while inactive: cancelling a timer from a
-        # transition races the executor ("timer is canceled" raised in its thread)
-        if not self._timers:
-            self._timers = [self.create_timer(1.0 / self.p["odom_rate_hz"], self._publish_odom),
-                            self.create_timer(0.1, self._publish_hazards),
-                            self.create_timer(1.0, self._publish_slow)]
-        self.active = True
-        return super().on_activate(state)
-
-    def on_deactivate(self, state):
-        self.active = False
-        if self.driver is not None:
-            self.driver.set_velocity(0.0, 0.0)
-        return super().on_deactivate(state)
-
-    def on_cleanup(self, state):
-        self._close()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state):
-        self._close()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_process_exit(self):
-        self._close()
-
-    def _close(self):
-        if self.driver is not None:
-            self.driver.close()        # zero wheels, then Stop, then close the port
-            self.driver = None
+    def timer_specs(self):
+        return [(1.0 / self.p["odom_rate_hz"], self._publish_odom), (0.1, self._publish_hazards),
+                (1.0, self._publish_slow)]
 
     # callbacks --------------------------------------------------------------------------
     def _on_cmd_vel(self, msg):
@@ -141,9 +111,9 @@ class CreateDriverNode(LifecycleNode):
             self.get_logger().warning("cmd_vel while the driver is not active; dropped",
                                       throttle_duration_sec=5.0)
             return
-        if self.driver is None:
+        if self.base is None:
             return
-        res = self.driver.set_velocity(msg.linear.x, msg.angular.z)
+        res = self.base.set_velocity(msg.linear.x, msg.angular.z)
         if res.clamped:
             self._clamp_reported += 1
             self.get_logger().warning(
@@ -154,11 +124,11 @@ class CreateDriverNode(LifecycleNode):
 
     def _on_resume_safe(self, request, response):
         from dhc_hardware.errors import DeviceStateError
-        if self.driver is None:
+        if self.base is None:
             response.success, response.message = False, "driver not configured"
             return response
         try:
-            self.driver.resume_safe()
+            self.base.resume_safe()
             response.success, response.message = True, "back in Safe mode"
         except DeviceStateError as exc:
             response.success, response.message = False, str(exc)
@@ -168,9 +138,9 @@ class CreateDriverNode(LifecycleNode):
         return f"{self.p['frame_prefix']}{self.p[name]}"
 
     def _publish_odom(self):
-        if self.driver is None or not self.active:
+        if self.base is None or not self.active:
             return
-        est = self.driver.odometry()
+        est = self.base.odometry()
         m = Odometry()
         m.header.stamp = self.get_clock().now().to_msg()
         m.header.frame_id = self._frame("odom_frame")
@@ -196,9 +166,9 @@ class CreateDriverNode(LifecycleNode):
         self.frames.publish(m.header.stamp, est.x_m, est.y_m, est.theta_rad)
 
     def _publish_hazards(self):
-        if self.driver is None or not self.active:
+        if self.base is None or not self.active:
             return
-        st = self.driver.status()
+        st = self.base.status()
         h = CreateHazards()
         h.header.stamp = self.get_clock().now().to_msg()
         h.header.frame_id = self._frame("base_frame")
@@ -218,9 +188,9 @@ class CreateDriverNode(LifecycleNode):
         self.hazard_pub.publish(h)
 
     def _publish_slow(self):
-        if self.driver is None or not self.active:
+        if self.base is None or not self.active:
             return
-        st = self.driver.status()
+        st = self.base.status()
         now = self.get_clock().now().to_msg()
         b = BatteryState()
         b.header.stamp = now
