@@ -215,7 +215,9 @@ def test_servo_node_recovers_from_brown_out_and_adapter_replug(ros, tmp_path):
         pub.publish(Float64(data=0.2))                  # kept while the bus is gone
         sim.replug()
         n = len(js)
-        assert spin_until(ros, lambda: len(js) > n + 5 and abs(sim.angle() - 0.2) < 0.002, 10), proc.log()
+        # wait for the reported angle too: joint_states in flight still show the servo moving
+        assert spin_until(ros, lambda: len(js) > n + 5 and abs(sim.angle() - 0.2) < 0.002
+                          and abs(js[-1].position[0] - 0.2) < 0.002, 10), proc.log()
         assert abs(js[-1].position[0] - 0.2) < 0.002
         assert proc.alive() and "reconnected" in proc.log()
     finally:
