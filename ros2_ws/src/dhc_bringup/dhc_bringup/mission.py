@@ -230,7 +230,8 @@ class MissionRun:
             return
         self.cpu = self.sup.cpu_seconds()
         budget = max(self.deadline - time.monotonic() - 10.0, 3.0)   # keep 10 s for the report
-        self.codes = self.sup.stop(grace_s=min(15.0, max(budget - 5.0, 1.0)))
+        # up to 30 s for SIGINT: the recorder may take 25 s (close_timeout_s) to write the bag's metadata under load
+        self.codes = self.sup.stop(grace_s=min(30.0, max(budget - 5.0, 1.0)))
 
     def _shutdown_ros(self):
         """Stop spinning the monitor. Its DDS entities are not destroyed: the process ends

@@ -24,7 +24,7 @@
     flush_period_s: 1.0
     # 'TOPIC TYPE [latched]' entries subscribed at start, before any publisher exists, so their first messages are not lost to discovery delays (read-only)
     expected_topics: ['']
-    # longest the shutdown may take to write the queued messages and the bag's metadata before the process dumps its stacks and exits 1 [s] (dhc-mission sends SIGKILL 18 s after SIGINT) (range [1.0, 600.0]; read-only)
-    close_timeout_s: 15.0
+    # longest the shutdown may take to write the queued messages and the bag's metadata before the process dumps its stacks and exits 1 [s] (rosbags' YAML dump took over 15 s at load 35; dhc-mission waits up to 30 s after SIGINT) (range [1.0, 600.0]; read-only)
+    close_timeout_s: 25.0
     # record every Nth image stamp of each camera (both images of a pair together); 1 = every image, 0 = no images [pairs] (range [0, 1000000]; read-only)
     image_every: 1

@@ -54,9 +54,10 @@ PARAMETERS = {
                        {"range": (0.0, 3600.0)}),
     "expected_topics": ([""], "'TOPIC TYPE [latched]' entries subscribed at start, before any publisher "
                               "exists, so their first messages are not lost to discovery delays"),
-    "close_timeout_s": (15.0, "longest the shutdown may take to write the queued messages and the bag's "
-                              "metadata before the process dumps its stacks and exits 1 [s] (dhc-mission "
-                              "sends SIGKILL 18 s after SIGINT)", {"range": (1.0, 600.0)}),
+    "close_timeout_s": (25.0, "longest the shutdown may take to write the queued messages and the bag's "
+                              "metadata before the process dumps its stacks and exits 1 [s] (rosbags' YAML "
+                              "dump took over 15 s at load 35; dhc-mission waits up to 30 s after SIGINT)",
+                        {"range": (1.0, 600.0)}),
     "image_every": (1, "record every Nth image stamp of each camera (both images of a pair together); "
                        "1 = every image, 0 = no images [pairs]", {"range": (0, 1000000)}),
 }
