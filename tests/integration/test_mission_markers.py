@@ -187,9 +187,8 @@ def test_without_bundle_and_with_discovery(ros, tmp_path, start_node):
     ros.create_subscription(MarkerArray, "/mission/markers", got.append, _latched())
     pub = ros.create_publisher(PoseStamped, "/r7/mocap/pose", 10)
 
-    def has_robot():
-        for k in range(3):
-            pub.publish(_pose(0.2 * k, 0.0, 0.3))
+    def has_robot():                 # one pose, so whichever sample the timer last saw, it is this one
+        pub.publish(_pose(0.4, 0.0, 0.3))
         return got and ("robot", 0) in _by_key(got[-1]) and _by_key(got[-1])[("robot", 0)].action == Marker.ADD
 
     assert spin_until(ros, has_robot, 30), proc.log()

@@ -92,7 +92,7 @@ class Player:
 def _collect_tf(ros):
     from tf2_msgs.msg import TFMessage
 
-    from dhc_ros_util.tf import TF_QOS, TF_STATIC_QOS
+    from dhc_ros_util.tf import TF_QOS, TF_STATIC_LISTENER_QOS
     tfs, static = {}, {}
 
     def keep(store):
@@ -101,7 +101,7 @@ def _collect_tf(ros):
                 store[(t.header.frame_id, t.child_frame_id)] = t
         return cb
     ros.create_subscription(TFMessage, "/tf", keep(tfs), TF_QOS)
-    ros.create_subscription(TFMessage, "/tf_static", keep(static), TF_STATIC_QOS)
+    ros.create_subscription(TFMessage, "/tf_static", keep(static), TF_STATIC_LISTENER_QOS)
     return tfs, static
 
 

@@ -1,6 +1,8 @@
 """triangulation_kf over DDS: a good pair is fused; zero disparity and malformed images are
-rejected with a logged reason and the node keeps running."""
+rejected with a logged reason and the node keeps running; a ball seen by one camera only
+is published as a sighting where it is."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -23,7 +25,7 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
     from dhc_hardware.vision.colors import default_color_table
     from dhc_hardware.vision.renderer import SyntheticStereoRenderer
     from dhc_hardware.vision.rig import RigMount, RigPose
-    from dhc_interfaces.msg import LandmarkEstimateArray, StereoObservation
+    from dhc_interfaces.msg import LandmarkEstimateArray, LandmarkSighting, StereoObservation
     from geometry_msgs.msg import PoseStamped
     from planner_core.bundle import load_bundle
     from sensor_msgs.msg import Image, JointState
@@ -79,6 +81,27 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
         assert np.all(np.linalg.eigvalsh(np.array(o.covariance).reshape(3, 3)) > 0)
         assert spin_until(node, lambda: any(e.color == "red" and e.n_observations == 1
                                             for e in est[-1].estimates), 5)
+        # red 0.17 m to the left of where the rig points (23 deg at 0.4 m): out of the left
+        # image, in the right one: not measured, but sighted within 0.05 rad of its bearing
+        sightings = []
+        node.create_subscription(LandmarkSighting, "/r1/landmarks/sightings", sightings.append, 10)
+        aside = red + np.array([0.0, 0.17, 0.0])
+        left2, right2 = SyntheticStereoRenderer(cam, [0], [table["red"].bgr], [aside], seed=4).render(rig)
+        stamps = []
+
+        def sighted():                                # a pair per second until one is matched
+            if not stamps or time.monotonic() - stamps[-1][0] > 1.0:
+                publish_state()
+                stamps.append((time.monotonic(), publish_stereo_pair(node, img_pubs, left2, right2)))
+            return any(m.color == "red" for m in sightings)
+        assert stream_until(sighted, 30), node_proc.log()
+        m = next(m for m in sightings if m.color == "red")
+        assert (m.robot_id, m.header.frame_id) == ("r1", "map") and m.reason in ("missing", "too_small", "border")
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) in [(t.sec, t.nanosec) for _, t in stamps]
+        assert m.landmark_id == int(lm.ids[list(lm.colors).index("red")])
+        bearing = math.atan2(m.point.y - y, m.point.x - x)
+        assert abs(bearing - math.atan2(aside[1] - y, aside[0] - x)) < 0.05, (m.point, aside)
+        assert len(obs) == 1                          # never fused
     finally:
         node.destroy_node()
         rclpy.shutdown()

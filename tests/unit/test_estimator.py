@@ -163,3 +163,45 @@ def test_motion_limits_bad_parameters(key, value):
     with pytest.raises(HardwareConfigError, match=key):
         MotionLimits.from_params({key: value})
     assert MotionLimits.from_params({}) == MotionLimits()
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_ball_at_the_image_border_gives_a_sighting_that_re_aims_the_rig(sign):
+    """Pointed off by 0.2-0.6 rad, red is cut by the border of one image (or out of the
+    other): it is not measured, but its sighting bears within 0.05 rad of the truth, and
+    re-pointing at the sighting gives a fused measurement."""
+    est, renderer = make()
+    pose, pan0 = look(est, TRUTH[0])
+    rig_xy = np.asarray(pose[:2])
+    seen = []
+    for off in np.linspace(0.2, 0.6, 9):
+        pan = pan0 + sign * off
+        left, right = renderer.render(est.rig_pose(pose, pan))
+        res = est.process_pair(left, right, pose, pan, 7)
+        if 10 in [f.landmark_id for f in res.fused]:
+            continue
+        for s in res.sightings:
+            if s.landmark_id == 10:
+                seen.append((off, s))
+    assert len(seen) >= 2, seen
+    assert {s.reason for _, s in seen} & {"border", "missing"}
+    truth_bearing = math.atan2(*(TRUTH[0][:2] - rig_xy)[::-1])
+    for off, s in seen:
+        assert s.color == "red" and s.stamp_ns == 7
+        bearing = math.atan2(*(s.point[:2] - rig_xy)[::-1])
+        assert abs(bearing - truth_bearing) < 0.05, (off, s)
+        aim = math.atan2(s.point[1] - pose[1], s.point[0] - pose[0])
+        left, right = renderer.render(est.rig_pose(pose, aim))
+        before = est.filters[10].n_updates
+        res = est.process_pair(left, right, pose, aim, 8)
+        assert 10 in [f.landmark_id for f in res.fused], (off, res.rejected)
+        assert est.filters[10].n_updates == before + 1
+
+
+def test_no_sighting_of_a_ball_seen_nowhere():
+    est, renderer = make()
+    pose, pan0 = look(est, TRUTH[0])
+    pan = pan0 + math.pi               # looking away from both balls
+    left, right = renderer.render(est.rig_pose(pose, pan))
+    res = est.process_pair(left, right, pose, pan, 1)
+    assert res.fused == () and res.sightings == ()

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from dhc_ros_util.tf import (TF_QOS, TF_STATIC_QOS, FrameError, MapToOdom, compose_planar, frame_id,
-                             invert_planar, matrix_from_quaternion, quaternion_from_matrix, transform_stamped)
+from dhc_ros_util.tf import (TF_QOS, TF_STATIC_LISTENER_QOS, TF_STATIC_QOS, FrameError, MapToOdom, compose_planar,
+                             frame_id, invert_planar, matrix_from_quaternion, quaternion_from_matrix, transform_stamped)
 
 angles = st.floats(-math.pi, math.pi)
 
@@ -56,6 +56,8 @@ def test_tf_qos_is_tf2_ros():
         100, ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE)
     assert (TF_STATIC_QOS.depth, TF_STATIC_QOS.reliability, TF_STATIC_QOS.durability) == (
         1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
+    assert (TF_STATIC_LISTENER_QOS.depth, TF_STATIC_LISTENER_QOS.reliability, TF_STATIC_LISTENER_QOS.durability) == (
+        100, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 @settings(max_examples=100, deadline=None)

@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CreateHazards.msg"
   "msg/LandmarkEstimate.msg"
   "msg/LandmarkEstimateArray.msg"
+  "msg/LandmarkSighting.msg"
   "msg/NavigationTask.msg"
   "msg/StereoObservation.msg"
   "msg/TaskStatus.msg"

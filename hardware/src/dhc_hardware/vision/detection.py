@@ -15,7 +15,7 @@ rows) or a :class:`Rejection` with a reason code.
 """
 import enum
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -60,12 +60,24 @@ class Rejection:
     side : str
         ``"left"``, ``"right"``, ``"both"`` or ``"pair"``.
     message : str
+    column_px : float
+        Where the ball was nevertheless seen: the column (pixel coordinates, pixel centres
+        at integers) of its blob in the image ``seen_in``, px; NaN when it was seen in
+        neither image (or only as blobs too small or too many to locate).
+    seen_in : str
+        ``"left"``, ``"right"`` or ``""`` (not seen).
     """
 
     color: object
     reason: Reason
     side: str
     message: str = ""
+    column_px: float = float("nan")
+    seen_in: str = ""
+
+    def seen_at(self, column_px, side):
+        """This rejection, with the ball seen at ``column_px`` in image ``side``."""
+        return replace(self, column_px=float(column_px), seen_in=side)
 
     def to_error(self):
         """The equivalent :class:`MeasurementRejected`."""
@@ -229,20 +241,17 @@ class BallDetector:
         for name in self._names:
             a, b = found_l[name], found_r[name]
             if isinstance(a, Rejection) or isinstance(b, Rejection):
-                if isinstance(a, Rejection) and isinstance(b, Rejection) and a.reason == b.reason:
-                    rejections.append(Rejection(name, a.reason, "both", a.message))
-                else:
-                    rejections.append(a if isinstance(a, Rejection) else b)
+                rejections.append(_combine(name, a, b))
                 continue
             (ul, vl, al), (ur, vr, ar) = a, b
             if abs(vl - vr) > cfg.max_dy_px:
                 rejections.append(Rejection(name, Reason.EPIPOLAR, "pair",
-                                            f"|yL - yR| = {abs(vl - vr):.2f} px > {cfg.max_dy_px}"))
+                                            f"|yL - yR| = {abs(vl - vr):.2f} px > {cfg.max_dy_px}", ul, "left"))
                 continue
             d = ul - ur
             if d < self.camera.min_disparity_px:
                 rejections.append(Rejection(name, Reason.DISPARITY, "pair",
-                                            f"disparity {d:.2f} px < {self.camera.min_disparity_px}"))
+                                            f"disparity {d:.2f} px < {self.camera.min_disparity_px}", ul, "left"))
                 continue
             pix = np.array([ul - cx, ur - cx, 0.5 * (vl + vr) - cy])
             detections.append(BallDetection(name, pix, np.array([ul - cx, vl - cy]),
@@ -357,8 +366,9 @@ class BallDetector:
         x0, y0, w, h, area = (int(v) for v in stats[k])
         x0, y0 = x0 + rx, y0 + ry
         mg, (ox, oy), (full_h, full_w) = cfg.border_margin_px, offset, full_shape[:2]
+        column = x0 + ox + 0.5 * (w - 1)       # bbox centre, full-image pixel coordinates
         if x0 + ox < mg or y0 + oy < mg or x0 + ox + w > full_w - mg or y0 + oy + h > full_h - mg:
-            return Rejection(name, Reason.BORDER, side, f"bbox ({x0 + ox}, {y0 + oy}, {w}, {h})")
+            return Rejection(name, Reason.BORDER, side, f"bbox ({x0 + ox}, {y0 + oy}, {w}, {h})", column, side)
         pad = cfg.ring_px + 1
         X0, Y0 = max(x0 - pad, 0), max(y0 - pad, 0)
         X1, Y1 = min(x0 + w + pad, width), min(y0 + h + pad, height)
@@ -371,7 +381,7 @@ class BallDetector:
         others = cv2.bitwise_and(union_c, cv2.bitwise_not(mask[Y0:Y1, X0:X1]))
         if cv2.countNonZero(cv2.bitwise_and(outer, others)):
             return Rejection(name, Reason.OCCLUDED, side,
-                             f"another colour within {cfg.ring_px + 1} px (occlusion or crowding)")
+                             f"another colour within {cfg.ring_px + 1} px (occlusion or crowding)", column, side)
         crop = image[Y0:Y1, X0:X1]
         ring = cv2.bitwise_and(outer, cv2.bitwise_not(cv2.bitwise_or(near, union_c)))
         if cv2.countNonZero(ring) >= 3:
@@ -381,7 +391,7 @@ class BallDetector:
         ref = np.array(cv2.mean(crop, mask=own)[:3]) - bg
         contrast = float(np.sqrt(ref @ ref))
         if contrast < max(cfg.min_contrast, 1e-6):
-            return Rejection(name, Reason.LOW_CONTRAST, side, f"|c - bg| = {contrast:.1f} DN")
+            return Rejection(name, Reason.LOW_CONTRAST, side, f"|c - bg| = {contrast:.1f} DN", column, side)
         cropf = crop.astype(np.float32)
         if cfg.max_foreign_dn is not None:
             # blends of the (shaded) ball with the background lie in the colour plane spanned
@@ -394,7 +404,7 @@ class BallDetector:
                 off = float(np.abs(dev[(outer > 0) & (own == 0)]).max(initial=0.0))
                 if off > cfg.max_foreign_dn:
                     return Rejection(name, Reason.OCCLUDED, side,
-                                     f"foreign colour next to the ball ({off:.0f} DN off its plane)")
+                                     f"foreign colour next to the ball ({off:.0f} DN off its plane)", column, side)
         gain = ref / (contrast * contrast)
         wts = cv2.transform(cropf, gain.reshape(1, 3).astype(np.float32))
         wts -= np.float32(bg @ gain)
@@ -402,7 +412,22 @@ class BallDetector:
         mom = cv2.moments(wts)
         total = mom["m00"]
         if not total > 0.5:
-            return Rejection(name, Reason.LOW_CONTRAST, side, f"coverage {total:.2f} px")
+            return Rejection(name, Reason.LOW_CONTRAST, side, f"coverage {total:.2f} px", column, side)
         u = X0 + mom["m10"] / total
         v = Y0 + mom["m01"] / total
         return (u, v, area)
+
+
+def _combine(name, left, right):
+    """The one rejection of colour ``name`` whose left and/or right image result
+    (``(u, v, area)`` or a Rejection) is a Rejection: one reason for both images becomes
+    side ``"both"``; a ball located in either image keeps where (left image first)."""
+    if isinstance(left, Rejection) and isinstance(right, Rejection):
+        out = Rejection(name, left.reason, "both", left.message) if left.reason == right.reason else left
+        for r in (left, right):
+            if r.seen_in:
+                return out.seen_at(r.column_px, r.seen_in)
+        return out
+    if isinstance(left, Rejection):
+        return left if left.seen_in else left.seen_at(right[0], "right")
+    return right if right.seen_in else right.seen_at(left[0], "left")

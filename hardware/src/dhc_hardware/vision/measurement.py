@@ -261,7 +261,8 @@ class MeasurementPipeline:
                                      [d.color for d in dets]) if dets else []
         for det, res in zip(dets, measured):
             if isinstance(res, MeasurementRejected):
-                rejections.append(Rejection(det.color, Reason(res.reason), "pair", str(res)))
+                rejections.append(Rejection(det.color, Reason(res.reason), "pair", str(res),
+                                            float(det.left[0]) + self.camera.cx, "left"))
             else:
                 observations.append(res)
         return MeasurementBatch(tuple(observations), tuple(rejections), int(stamp_ns))

@@ -54,10 +54,14 @@
     captures_per_observation: 1
     # wait this long for the filter to fuse the target after a capture [s] (range [0.0, 60.0]; runtime set applied)
     observation_wait_s: 1.0
-    # retries when the target was not fused: 1st re-points with pan_jitter_rad, 2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls) (range [0, 3]; runtime set applied)
+    # retries when the target was not fused: re-aim at a fresh sighting of it if there is one (reaim_min_rad), else 1st re-points with pan_jitter_rad, 2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls) (range [0, 3]; runtime set applied)
     observation_retries: 3
     # pan offset of the first retry [rad] (range [0.0, 1.0]; runtime set applied)
     pan_jitter_rad: 0.08
+    # a retry re-aims at where the target was seen but not measured (landmarks/sightings: cut by the image border, one camera only) when that bears at least this far from the pan goal that failed [rad] (range [0.0, 3.2]; runtime set applied)
+    reaim_min_rad: 0.05
+    # sightings older than this are not used [s] (range [0.1, 3600.0]; read-only)
+    sighting_max_age_s: 10.0
     # sideways step of the second and third retries [m] (range [0.0, 1.0]; runtime set applied)
     sidestep_m: 0.1
     # task_status rate when nothing changes [Hz] (range [0.1, 100.0]; read-only)

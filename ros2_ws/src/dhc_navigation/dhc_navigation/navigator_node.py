@@ -5,7 +5,10 @@
   stops, points the pan servo at the landmark being observed (its current estimate, or
   the prior mean before the first observation; the goal is fixed when pointing starts),
   waits until the servo has read on target continuously for ``pan_settle_s``, and
-  triggers a stereo capture (``stereo/capture``, std_srvs/Trigger);
+  triggers a stereo capture (``stereo/capture``, std_srvs/Trigger); if the filter does not
+  fuse the target, a retry re-aims at where the triangulation saw it without measuring it
+  (``landmarks/sightings``: cut by the image border, in one camera only), else re-points
+  with ``pan_jitter_rad`` or steps sideways (``observation_retries``);
 * transit / depot: to the target, with the potential field keeping clear of landmarks
   and other robots;
 * done: stop.
@@ -23,7 +26,8 @@ robot then stops where it is and reports the target finished. Otherwise it keeps
 (the auction needs the robot there).
 
 Subscribes ``mocap/pose`` (PoseStamped), ``auction/task`` (NavigationTask, latched),
-``joint_states``, ``landmarks/estimates`` and the teammates' ``/<mate>/task_status``;
+``joint_states``, ``landmarks/estimates``, ``landmarks/sightings`` and the teammates'
+``/<mate>/task_status``;
 publishes ``cmd_vel`` (Twist, or TwistStamped in ``base_frame`` with
 ``enable_stamped_cmd_vel``), ``pan/command`` (Float64, rad) and ``task_status``.
 
@@ -50,10 +54,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from dhc_interfaces.msg import LandmarkEstimateArray, NavigationTask, TaskStatus
+from dhc_interfaces.msg import LandmarkEstimateArray, LandmarkSighting, NavigationTask, TaskStatus
 from dhc_navigation.controller import (ControllerParams, DistanceCounter, PosePredictor, SettleTimer,
                                       WaypointController, wrap_angle)
 from dhc_navigation.path_planner import plan_path
+from dhc_navigation.sightings import SightingMemory, pan_goal
 from dhc_ros_util import DEFAULT_MOCAP_FRAME_IDS, LATCHED, RELIABLE, SENSOR, PoseFrameFilter, declare_parameters, run_node
 
 PARAMETERS = {
@@ -90,10 +95,15 @@ PARAMETERS = {
                                  {"range": (1, 100), "dynamic": True}),
     "observation_wait_s": (1.0, "wait this long for the filter to fuse the target after a capture [s]",
                            {"range": (0.0, 60.0), "dynamic": True}),
-    "observation_retries": (3, "retries when the target was not fused: 1st re-points with pan_jitter_rad, "
-                               "2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls)",
+    "observation_retries": (3, "retries when the target was not fused: re-aim at a fresh sighting of it if there "
+                               "is one (reaim_min_rad), else 1st re-points with pan_jitter_rad, 2nd / 3rd step "
+                               "sidestep_m left / right of the waypoint (parallax separates crowded balls)",
                                {"range": (0, 3), "dynamic": True}),
     "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]", {"range": (0.0, 1.0), "dynamic": True}),
+    "reaim_min_rad": (0.05, "a retry re-aims at where the target was seen but not measured (landmarks/sightings: "
+                            "cut by the image border, one camera only) when that bears at least this far from "
+                            "the pan goal that failed [rad]", {"range": (0.0, 3.2), "dynamic": True}),
+    "sighting_max_age_s": (10.0, "sightings older than this are not used [s]", {"range": (0.1, 3600.0)}),
     "sidestep_m": (0.10, "sideways step of the second and third retries [m]", {"range": (0.0, 1.0), "dynamic": True}),
     "status_rate_hz": (5.0, "task_status rate when nothing changes [Hz]", {"range": (0.1, 100.0)}),
     "path_clearance_m": (0.05, "planned paths keep this much more than robot + landmark radius from every ball [m]",
@@ -166,6 +176,9 @@ class Navigator(Node):
         self.odometer = DistanceCounter(self.p["distance_step_m"])
         self.moving_until = -math.inf           # monotonic time the commanded motion ends
         self.estimates_heard = False
+        self.sightings = SightingMemory(self.p["sighting_max_age_s"])
+        self.aim_point = None                   # a sighting the current retry points at, (3,) m
+        self.attempt_stamp = -math.inf          # ROS time of the current observation's first capture, s
         self._reset_progress()
         cb = ReentrantCallbackGroup()
         # tasks and the control loop share one mutually exclusive group: tasks are handled
@@ -180,6 +193,8 @@ class Navigator(Node):
         self.create_subscription(NavigationTask, "auction/task", self._on_task, LATCHED, callback_group=control)
         self.create_subscription(JointState, "joint_states", self._on_joints, SENSOR, callback_group=cb)
         self.create_subscription(LandmarkEstimateArray, "landmarks/estimates", self._on_estimates, RELIABLE,
+                                 callback_group=cb)
+        self.create_subscription(LandmarkSighting, "landmarks/sightings", self._on_sighting, RELIABLE,
                                  callback_group=cb)
         for mate in self.p["teammates"]:
             if mate:
@@ -219,6 +234,12 @@ class Navigator(Node):
             self.counts[int(e.landmark_id)] = int(e.n_observations)
             if e.n_observations > 0:
                 self.estimates[int(e.landmark_id)] = np.array([e.position.x, e.position.y, e.position.z])
+
+    def _on_sighting(self, msg):
+        point = (msg.point.x, msg.point.y, msg.point.z)
+        if not self.sightings.add(int(msg.landmark_id), _stamp(msg.header.stamp), point, msg.reason):
+            self.get_logger().warning(f"sighting of landmark {msg.landmark_id} ignored (non-finite or older)",
+                                      throttle_duration_sec=5.0)
 
     def _on_task(self, msg):
         if self.task is not None:
@@ -469,14 +490,12 @@ class Navigator(Node):
                 and self.capture.service_is_ready())
 
     def _pan_goal(self, landmark):
-        x, y, yaw = self.pose
-        fx = x + self.p["rig_forward_m"] * math.cos(yaw)
-        fy = y + self.p["rig_forward_m"] * math.sin(yaw)
-        target = self.estimates.get(int(landmark), self.priors.get(int(landmark)))
-        return wrap_angle(math.atan2(target[1] - fy, target[0] - fx) - yaw)
+        target = self.aim_point if self.aim_point is not None else \
+            self.estimates.get(int(landmark), self.priors.get(int(landmark)))
+        return pan_goal(self.pose, self.p["rig_forward_m"], target)
 
     def _jitter(self):
-        return self.p["pan_jitter_rad"] if self.retries == 1 else 0.0
+        return self.p["pan_jitter_rad"] if self.retries == 1 and self.aim_point is None else 0.0
 
     def _start_pointing(self, keep_retries=False):
         self.phase, self.phase_since = "point", time.monotonic()
@@ -485,6 +504,8 @@ class Navigator(Node):
         if not keep_retries:
             self.retries = 0
             self.sidestep = None
+            self.aim_point = None
+            self.attempt_stamp = math.inf       # set by the first capture
         self.count_before = self.counts.get(int(self.targets[self.index]), 0)
         self.pan_target = self._pan_goal(self.targets[self.index]) + self._jitter()
         self.pan_pub.publish(Float64(data=self.pan_target))
@@ -497,6 +518,17 @@ class Navigator(Node):
             self._advance()
             return
         self.retries += 1
+        seen = self.sightings.since(lid, self.attempt_stamp, _stamp(self.get_clock().now().to_msg()))
+        if seen is not None and self.pose is not None:
+            miss = abs(wrap_angle(pan_goal(self.pose, self.p["rig_forward_m"], seen[0]) - self.pan_target))
+            if miss >= self.p["reaim_min_rad"]:
+                self.get_logger().info(f"landmark {lid} seen but not measured ({seen[1]}) {miss:.2f} rad off the "
+                                       f"pan goal at waypoint {self.index}; retry {self.retries} re-aims at it")
+                self.aim_point = seen[0]
+                self.attempt_stamp = math.inf
+                self._start_pointing(keep_retries=True)
+                return
+        self.aim_point = None
         self.get_logger().info(f"landmark {lid} not fused at waypoint {self.index}; retry {self.retries}")
         if self.retries >= 2 and self.p["sidestep_m"] > 0:
             x, y = self.waypoints[self.index]
@@ -511,6 +543,9 @@ class Navigator(Node):
 
     def _request_capture(self):
         self.phase, self.phase_since = "capture", time.monotonic()
+        # sightings of images stamped from now on belong to this attempt (the base is stopped
+        # and the servo on target); the capture stamps its pair after the request
+        self.attempt_stamp = min(self.attempt_stamp, _stamp(self.get_clock().now().to_msg()))
         if not self.capture.service_is_ready():
             self.get_logger().warning("stereo/capture not available", throttle_duration_sec=5.0)
             self.capture_future = None
@@ -519,6 +554,7 @@ class Navigator(Node):
 
     def _advance(self):
         self.index += 1
+        self.aim_point = None
         self.phase, self.phase_since = "drive", time.monotonic()
         self.route, self.replans = None, 0
         if self.index >= len(self.waypoints):

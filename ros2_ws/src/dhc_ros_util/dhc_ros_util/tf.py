@@ -6,7 +6,8 @@ every TF consumer (RViz, Foxglove, tf2_ros buffers, ``tf2_echo``) sees them:
 
 * ``/tf``: reliable, volatile, keep last 100;
 * ``/tf_static``: reliable, transient local, keep last 1 (each publisher sends *all* its
-  static transforms in one message, so a late joiner gets them all).
+  static transforms in one message, so a late joiner gets them all); subscribers keep
+  last 100 (``TF_STATIC_LISTENER_QOS``), one message per publisher.
 
 Frames of one robot (README.md "Frames"), ``<p>`` being its ``frame_prefix`` (``r1/``):
 ``map`` -> ``<p>odom`` (motion capture, base driver) -> ``<p>base_link`` (odometry, base
@@ -27,6 +28,11 @@ TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=Reli
 #: QoS of ``/tf_static`` (tf2_ros ``StaticBroadcasterQoS``).
 TF_STATIC_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: QoS to *subscribe* to ``/tf_static`` (tf2_ros ``StaticListenerQoS``): keep last 100, so
+#: the latched messages of several publishers (one per robot) that arrive together all stay
+#: in the reader's history; with depth 1 all but the last of them are dropped.
+TF_STATIC_LISTENER_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 

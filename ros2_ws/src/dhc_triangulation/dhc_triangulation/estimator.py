@@ -37,11 +37,37 @@ class Fused:
 
 
 @dataclasses.dataclass(frozen=True)
+class Sighting:
+    """A ball seen in an image but not measured (at the image border, partly occluded, in
+    one camera only): where it roughly is, so that the rig can be re-aimed at it. Never fused.
+
+    Attributes
+    ----------
+    landmark_id : int
+    color : str
+    reason : str
+        Why it was not measured (the rejection reason).
+    point : ndarray, shape ``(3,)``
+        World position, m: the blob's bearing (its column in the image it was seen in)
+        at the depth of the landmark's current estimate, the estimate's height in the
+        rig frame kept.
+    stamp_ns : int
+    """
+
+    landmark_id: int
+    color: str
+    reason: str
+    point: np.ndarray
+    stamp_ns: int
+
+
+@dataclasses.dataclass(frozen=True)
 class PairResult:
     """What one image pair (or one recorded observation) produced."""
 
     fused: tuple
     rejected: tuple
+    sightings: tuple = ()
 
 
 class LandmarkEstimator:
@@ -114,6 +140,7 @@ class LandmarkEstimator:
         batch = self.pipeline.process(left, right, rig, stamp_ns)
         rejected = [Rejected(str(r.reason), f"{r.side}: {r.message}", r.color)
                     for r in batch.rejections if str(r.reason) != "missing"]   # missing = not in view
+        sightings = tuple(s for s in (self.sighting(r, rig, stamp_ns) for r in batch.rejections) if s is not None)
         fused = []
         for obs in batch.observations:
             if obs.landmark_id is None or int(obs.landmark_id) not in self.filters:
@@ -135,7 +162,36 @@ class LandmarkEstimator:
                 rejected.append(why)
         for r in rejected:
             self.rejections[r.reason] += 1
-        return PairResult(tuple(fused), tuple(rejected))
+        return PairResult(tuple(fused), tuple(rejected), sightings)
+
+    def sighting(self, rejection, rig, stamp_ns):
+        """The :class:`Sighting` of a rejected ball located in one image, or None (not
+        seen, not a landmark of the bundle, or its estimate behind the rig).
+
+        Parameters
+        ----------
+        rejection : dhc_hardware.vision.detection.Rejection
+        rig : dhc_hardware.vision.rig.RigPose
+            Rig pose of the pair (rig optical frame at mid-baseline: x right, y down, z
+            forward; the left camera at ``x = -b/2``).
+        stamp_ns : int
+        """
+        if not rejection.seen_in or not math.isfinite(rejection.column_px):
+            return None
+        ids = [i for i, c in self.colors.items() if c == rejection.color]
+        if len(ids) != 1:
+            return None
+        cam = self.pipeline.camera
+        kf = self.filters[ids[0]]
+        rot, t = np.asarray(rig.rotation, float), np.asarray(rig.translation, float)
+        in_rig = rot.T @ (kf.mean - t)
+        depth = float(in_rig[2])
+        if not depth > 1e-3:
+            return None
+        half = 0.5 * cam.baseline * (1.0 if rejection.seen_in == "left" else -1.0)
+        x = depth * (rejection.column_px - cam.cx) / cam.focal_px - half
+        point = rot @ np.array([x, in_rig[1], depth]) + t
+        return Sighting(ids[0], str(rejection.color), str(rejection.reason), point, int(stamp_ns))
 
     def process_observation(self, fused):
         """Fuse an already triangulated observation (replay of an observation-only bag).

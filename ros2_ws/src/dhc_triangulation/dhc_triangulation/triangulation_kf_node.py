@@ -6,7 +6,10 @@ detection per colour, bias correction (Appendix A, ``bias_file``), triangulation
 time (``mocap/pose`` + the pan angle of ``joint_states``), then a full 3-D Kalman
 update (eq. 1c) of that landmark's filter, initialized from the bundle's prior.
 Publishes every accepted ``landmarks/observations`` (dhc_interfaces/StereoObservation)
-and ``landmarks/estimates`` (LandmarkEstimateArray) after each update and at 1 Hz.
+and ``landmarks/estimates`` (LandmarkEstimateArray) after each update and at 1 Hz. A ball
+that was seen but not measured (cut by the image border, partly occluded, in one camera
+only) is published on ``landmarks/sightings`` (LandmarkSighting: roughly where it is), so
+that the navigator can re-aim the rig at it.
 Rejected measurements (NaN, disparity, outside the image or the calibration, beyond
 ``max_range_m``, innovation outside the gate, unknown colour) are logged with the
 reason and counted; they never reach the filter.
@@ -27,7 +30,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
-from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, StereoObservation
+from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, LandmarkSighting, StereoObservation
 from dhc_ros_util import RELIABLE, SENSOR_BUFFERED, PoseFrameFilter, declare_parameters, run_node, sensor_qos
 from dhc_triangulation.estimator import (Rejected, StampedHistory, build_estimator, image_to_array,
                                          pan_from_joint_state, stamp_ns, yaw_of)
@@ -99,6 +102,7 @@ class TriangulationKf(Node):
         self.latencies = collections.deque(maxlen=1000)
         self.obs_pub = self.create_publisher(StereoObservation, "landmarks/observations", RELIABLE)
         self.est_pub = self.create_publisher(LandmarkEstimateArray, "landmarks/estimates", RELIABLE)
+        self.sighting_pub = self.create_publisher(LandmarkSighting, "landmarks/sightings", RELIABLE)
         self.pose_frames = PoseFrameFilter(self.get_logger(), self.p["mocap_frame_ids"])
         images = sensor_qos(self.p["image_reliability"], 5, "image_reliability")
         self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, SENSOR_BUFFERED)
@@ -190,6 +194,12 @@ class TriangulationKf(Node):
             self._log_rejection(r)
         for f in result.fused:
             self.obs_pub.publish(observation_msg(f, self.p["robot_id"], left_msg.header.stamp, self.p["map_frame"]))
+        for s in result.sightings:
+            m = LandmarkSighting(robot_id=self.p["robot_id"], landmark_id=int(s.landmark_id), color=s.color,
+                                 reason=s.reason)
+            m.header.stamp, m.header.frame_id = left_msg.header.stamp, self.p["map_frame"]
+            m.point.x, m.point.y, m.point.z = (float(v) for v in s.point)
+            self.sighting_pub.publish(m)
         if result.fused:
             self._publish_estimates()
             self.latencies.append(time.monotonic() - t_received)
