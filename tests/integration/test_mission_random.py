@@ -79,10 +79,15 @@ def test_random_layout_mission(ros_domain, tmp_path, robots, balls, w, h, cluste
 
 @pytest.mark.slow
 def test_robot_killed_while_busy_with_more_clusters_than_robots(ros_domain, tmp_path):
-    """r2 dies mid-cluster with 4 clusters for 3 robots: its cluster is released and sensed
-    by a survivor; every cluster is still sensed, the estimates hold."""
-    team = make_layout(tmp_path, 3, 6, 3.0, 2.4, 4, 15, 7)
-    proc, s = run(team, tmp_path / "run", "--kill", "r2@busy")
+    """r2 dies mid-cluster with 6 clusters for 3 robots: its cluster is released and sensed
+    by a survivor; every cluster is still sensed, the estimates hold.
+
+    ``--kill r2@busy`` fires when r2 is busy while more clusters are left than robots are
+    alive; with 6 clusters that holds whenever r2 starts its first cluster (at most two
+    others can have been sensed by then), so the kill cannot be missed. (With 4 clusters
+    it held only if r2 started before anyone finished one: once, it never fired.)"""
+    team = make_layout(tmp_path, 3, 6, 3.0, 2.4, 6, 15, 7)
+    proc, s = run(team, tmp_path / "run", "--kill", "r2@busy", time_limit=420)
     assert proc.returncode == 0, (s.get("reason"), proc.stdout[-3000:], proc.stderr[-3000:])
     assert s["completed"] is True and s["killed_robots"] == ["r2"]
     for c in s["clusters"]:

@@ -166,6 +166,28 @@ def test_faint_foreign_colour_next_to_the_ball_is_rejected():
     assert "red" in relaxed.detect(left, right).by_color()
 
 
+@pytest.mark.parametrize("gap_px,occluded", [(1, True), (2, True), (3, False), (4, False)])
+def test_another_colour_occludes_only_where_its_edge_meets_the_balls_edge(gap_px, occluded):
+    """A 2-px blob of another colour (a far ball) ``gap_px`` columns beyond the ball's
+    thresholded pixels: within 2 px its blended edge meets the 1-px edge the centroid uses
+    (occluded); from 3 px on it is left out of the ring and the foreign-colour check, and
+    the centroid is the one without it."""
+    left, right = _render([("red", [0.5, 0.0, 0.3])], noise_sigma=0.0)
+    det = BallDetector(CAM)
+    clean = det.detect(left, right).by_color()["red"]
+    for img in (left, right):
+        own = det._labels(img) == TABLE.names.index("red") + 1
+        rows, cols = np.nonzero(own)
+        r, c = int(np.median(rows)), int(cols[rows == int(np.median(rows))].max()) + gap_px
+        img[r:r + 2, c] = TABLE["yellow"].bgr
+    res = det.detect(left, right)
+    if occluded:
+        assert _reasons(res)["red"][0] == "occluded", res
+    else:
+        got = res.by_color()["red"]
+        np.testing.assert_allclose(got.pixels, clean.pixels, atol=1e-9)
+
+
 def test_epipolar_and_disparity_checks():
     left, right = _render([("orange", [0.5, 0.0, 0.3])], noise_sigma=0.0)
     det = BallDetector(CAM)

@@ -142,7 +142,10 @@ class DetectorConfig:
         the colour plane spanned by the background and the ball colour (which contains every
         shaded, partially covered ball pixel); farther pixels are another object next to the
         ball (e.g. a distant ball too faint to threshold) and the blob is rejected
-        (``occluded``). None disables the check (textured backgrounds).
+        (``occluded``). None disables the check (textured backgrounds). Pixels of another
+        colour's blob and its 1-px edge are left out of this check and of the background
+        ring; a blob whose 1-px edge meets them (another colour within 2 px) is rejected as
+        ``occluded`` in any case.
     coarse_factor : int
         Locate the colours first on every ``coarse_factor``-th pixel of each row and column,
         then process only those regions at full resolution (1: no coarse pass; 0: automatic,
@@ -379,11 +382,15 @@ class BallDetector:
         outer = cv2.dilate(own, self._k_outer)
         union_c = union[Y0:Y1, X0:X1]
         others = cv2.bitwise_and(union_c, cv2.bitwise_not(mask[Y0:Y1, X0:X1]))
-        if cv2.countNonZero(cv2.bitwise_and(outer, others)):
+        # another colour's blob and its 1-px blended edge ("halo"); where it meets the
+        # ball's own 1-px edge (``near``: the centroid's support), it biases the centroid
+        halo = cv2.dilate(others, self._k3)
+        if cv2.countNonZero(cv2.bitwise_and(near, halo)):
             return Rejection(name, Reason.OCCLUDED, side,
-                             f"another colour within {cfg.ring_px + 1} px (occlusion or crowding)", column, side)
+                             "another colour within 2 px (occlusion or crowding)", column, side)
         crop = image[Y0:Y1, X0:X1]
-        ring = cv2.bitwise_and(outer, cv2.bitwise_not(cv2.bitwise_or(near, union_c)))
+        # background ring: beyond the ball's edge, without other colours and their edges
+        ring = cv2.bitwise_and(outer, cv2.bitwise_not(cv2.bitwise_or(near, halo)))
         if cv2.countNonZero(ring) >= 3:
             bg = np.array(cv2.mean(crop, mask=ring)[:3])
         else:
@@ -401,7 +408,7 @@ class BallDetector:
             norm = float(np.sqrt(normal @ normal))
             if norm > 1e-3 * float(np.sqrt(bg @ bg)) * float(np.sqrt((ref + bg) @ (ref + bg))):
                 dev = cv2.transform(cropf, (normal / norm).reshape(1, 3).astype(np.float32))
-                off = float(np.abs(dev[(outer > 0) & (own == 0)]).max(initial=0.0))
+                off = float(np.abs(dev[(outer > 0) & (own == 0) & (halo == 0)]).max(initial=0.0))
                 if off > cfg.max_foreign_dn:
                     return Rejection(name, Reason.OCCLUDED, side,
                                      f"foreign colour next to the ball ({off:.0f} DN off its plane)", column, side)

@@ -100,9 +100,10 @@ PARAMETERS = {
                                "sidestep_m left / right of the waypoint (parallax separates crowded balls)",
                                {"range": (0, 3), "dynamic": True}),
     "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]", {"range": (0.0, 1.0), "dynamic": True}),
-    "reaim_min_rad": (0.05, "a retry re-aims at where the target was seen but not measured (landmarks/sightings: "
-                            "cut by the image border, one camera only) when that bears at least this far from "
-                            "the pan goal that failed [rad]", {"range": (0.0, 3.2), "dynamic": True}),
+    "reaim_min_rad": (0.05, "a sighting of the target (landmarks/sightings) bearing at least this far from the pan "
+                            "goal that failed becomes the waypoint's aim; if the ball was cut by the image border "
+                            "or seen by one camera only, the retry just re-aims [rad]",
+                      {"range": (0.0, 3.2), "dynamic": True}),
     "sighting_max_age_s": (10.0, "sightings older than this are not used [s]", {"range": (0.1, 3600.0)}),
     "sidestep_m": (0.10, "sideways step of the second and third retries [m]", {"range": (0.0, 1.0), "dynamic": True}),
     "status_rate_hz": (5.0, "task_status rate when nothing changes [Hz]", {"range": (0.1, 100.0)}),
@@ -127,6 +128,11 @@ PARAMETERS = {
                         "stamps 'world'); poses in any other frame are dropped with a rate-limited warning"),
 }
 
+
+#: Rejection reasons of a sighting that a re-aimed retry can cure (the ball's place in the
+#: image was the problem); any other (an occluding ball) keeps the usual retry, which steps
+#: sideways for parallax, but aims at the sighting too.
+REAIM_REASONS = frozenset({"border", "missing", "too_small"})
 
 #: Navigator parameters baked into the WaypointController (a runtime set rebuilds it).
 CONTROLLER_PARAMETERS = {"max_speed_mps", "max_turn_rate_radps", "position_tolerance_m", "heading_kp",
@@ -522,17 +528,19 @@ class Navigator(Node):
         if seen is not None and self.pose is not None:
             miss = abs(wrap_angle(pan_goal(self.pose, self.p["rig_forward_m"], seen[0]) - self.pan_target))
             if miss >= self.p["reaim_min_rad"]:
-                self.get_logger().info(f"landmark {lid} seen but not measured ({seen[1]}) {miss:.2f} rad off the "
-                                       f"pan goal at waypoint {self.index}; retry {self.retries} re-aims at it")
+                # from now on this waypoint aims where the ball was seen (the estimate is off)
                 self.aim_point = seen[0]
-                self.attempt_stamp = math.inf
-                self._start_pointing(keep_retries=True)
-                return
-        self.aim_point = None
-        self.get_logger().info(f"landmark {lid} not fused at waypoint {self.index}; retry {self.retries}")
+                if seen[1] in REAIM_REASONS:
+                    self.get_logger().info(f"landmark {lid} seen but not measured ({seen[1]}) {miss:.2f} rad off "
+                                           f"the pan goal at waypoint {self.index}; retry {self.retries} re-aims at it")
+                    self.attempt_stamp = math.inf
+                    self._start_pointing(keep_retries=True)
+                    return
+        self.get_logger().info(f"landmark {lid} not fused at waypoint {self.index}; retry {self.retries}"
+                               + (" (aiming where it was seen)" if self.aim_point is not None else ""))
         if self.retries >= 2 and self.p["sidestep_m"] > 0:
             x, y = self.waypoints[self.index]
-            target = self.estimates.get(lid, self.priors.get(lid))
+            target = self.aim_point if self.aim_point is not None else self.estimates.get(lid, self.priors.get(lid))
             bearing = math.atan2(target[1] - y, target[0] - x)
             step = self.p["sidestep_m"] * (1.0 if self.retries == 2 else -1.0)
             self.sidestep = (x - step * math.sin(bearing), y + step * math.cos(bearing))
