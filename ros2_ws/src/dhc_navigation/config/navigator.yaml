@@ -58,6 +58,8 @@
     observation_retries: 3
     # pan offset of the first retry [rad] (range [0.0, 1.0]; runtime set applied)
     pan_jitter_rad: 0.08
+    # after a busy trajectory, view each landmark of the cluster that still has no fused observation once more, from another waypoint of the trajectory at a planned range (read-only)
+    makeup_views: true
     # a sighting of the target (landmarks/sightings) bearing at least this far from the pan goal that failed becomes the waypoint's aim; if the ball was cut by the image border or seen by one camera only, the retry just re-aims [rad] (range [0.0, 3.2]; runtime set applied)
     reaim_min_rad: 0.05
     # sightings older than this are not used [s] (range [0.1, 3600.0]; read-only)

@@ -8,7 +8,9 @@
   triggers a stereo capture (``stereo/capture``, std_srvs/Trigger); if the filter does not
   fuse the target, a retry re-aims at where the triangulation saw it without measuring it
   (``landmarks/sightings``: cut by the image border, in one camera only), else re-points
-  with ``pan_jitter_rad`` or steps sideways (``observation_retries``);
+  with ``pan_jitter_rad`` or steps sideways (``observation_retries``); a landmark of the
+  cluster that has no fused observation at the end of the trajectory gets one more view
+  from another waypoint of it (``makeup_views``);
 * transit / depot: to the target, with the potential field keeping clear of landmarks
   and other robots;
 * done: stop.
@@ -57,6 +59,7 @@ from std_srvs.srv import Trigger
 from dhc_interfaces.msg import LandmarkEstimateArray, LandmarkSighting, NavigationTask, TaskStatus
 from dhc_navigation.controller import (ControllerParams, DistanceCounter, PosePredictor, SettleTimer,
                                       WaypointController, wrap_angle)
+from dhc_navigation.makeup import makeup_waypoint, planned_view_ranges
 from dhc_navigation.path_planner import plan_path
 from dhc_navigation.sightings import SightingMemory, pan_goal
 from dhc_ros_util import DEFAULT_MOCAP_FRAME_IDS, LATCHED, RELIABLE, SENSOR, PoseFrameFilter, declare_parameters, run_node
@@ -100,6 +103,8 @@ PARAMETERS = {
                                "sidestep_m left / right of the waypoint (parallax separates crowded balls)",
                                {"range": (0, 3), "dynamic": True}),
     "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]", {"range": (0.0, 1.0), "dynamic": True}),
+    "makeup_views": (True, "after a busy trajectory, view each landmark of the cluster that still has no fused "
+                           "observation once more, from another waypoint of the trajectory at a planned range"),
     "reaim_min_rad": (0.05, "a sighting of the target (landmarks/sightings) bearing at least this far from the pan "
                             "goal that failed becomes the waypoint's aim; if the ball was cut by the image border "
                             "or seen by one camera only, the retry just re-aims [rad]",
@@ -269,6 +274,7 @@ class Navigator(Node):
             self.observe = np.asarray(traj.observe, dtype=bool)
             self.targets = np.asarray(traj.targets, dtype=int)
             self.length = float(traj.length)
+            self.planned = len(self.waypoints)
         elif msg.mode in (NavigationTask.MODE_TRANSIT, NavigationTask.MODE_DEPOT):
             self.waypoints = np.array([[msg.target.x, msg.target.y]])
             self.observe = np.zeros(1, bool)
@@ -293,6 +299,9 @@ class Navigator(Node):
         self.retries = 0
         self.count_before = 0
         self.sidestep = None
+        self.planned = 0                        # waypoints of the plan (make-up views follow)
+        self.failed_views = {}                  # landmark id -> planned waypoints where it failed
+        self.makeup_done = set()                # landmarks given their make-up view
         self.controller.reset()
 
     # control ------------------------------------------------------------------------------
@@ -521,6 +530,8 @@ class Navigator(Node):
         if self.retries >= self.p["observation_retries"]:
             self.get_logger().warning(f"landmark {lid} not observed at waypoint {self.index} after "
                                       f"{self.retries} retries; moving on")
+            if self.index < self.planned:
+                self.failed_views.setdefault(lid, set()).add(self.index)
             self._advance()
             return
         self.retries += 1
@@ -565,9 +576,38 @@ class Navigator(Node):
         self.aim_point = None
         self.phase, self.phase_since = "drive", time.monotonic()
         self.route, self.replans = None, 0
-        if self.index >= len(self.waypoints):
+        if self.index >= len(self.waypoints) and not self._add_makeup_view():
             self._finish()
         self._publish_status()
+
+    def _add_makeup_view(self):
+        """At the end of a busy trajectory: append one more view of a landmark of the cluster
+        that has no fused observation yet (all its planned views failed), from another
+        waypoint of the trajectory at a planned viewing range. Returns whether one was added."""
+        if not self.p["makeup_views"] or self.task is None or self.task.mode != NavigationTask.MODE_BUSY:
+            return False
+        cluster = self.clusters.get(int(self.task.cluster_id))
+        if cluster is None or self.pose is None:
+            return False
+        plan = slice(0, self.planned)
+        ranges = planned_view_ranges(self.waypoints[plan], self.observe[plan], self.targets[plan], self.estimates)
+        for lid in (int(i) for i in cluster.landmark_ids):
+            if self.counts.get(lid, 0) > 0 or lid in self.makeup_done or lid not in self.estimates:
+                continue
+            self.makeup_done.add(lid)
+            k = makeup_waypoint(self.waypoints[plan], self.estimates[lid], ranges,
+                                self.failed_views.get(lid, set()), self.pose)
+            if k is None:
+                self.get_logger().warning(f"landmark {lid} has no fused observation and no other waypoint of the "
+                                          "trajectory views it at a planned range; no make-up view")
+                continue
+            self.get_logger().info(f"landmark {lid} has no fused observation after its planned views; "
+                                   f"one more view from waypoint {k}")
+            self.waypoints = np.vstack([self.waypoints, self.waypoints[k]])
+            self.observe = np.append(self.observe, True)
+            self.targets = np.append(self.targets, lid)
+            return True
+        return False
 
     def _finish(self):
         if not self.finished:
