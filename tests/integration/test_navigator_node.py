@@ -4,6 +4,7 @@ target is reached within tolerance; a transit target a stopped teammate stands n
 timeout and reported finished, instead of being chased for ever."""
 import math
 
+import numpy as np
 import pytest
 
 from rosutil import NodeProcess, spin_until
@@ -169,6 +170,91 @@ def test_late_older_task_never_replaces_the_current_one(ros_domain, tmp_path, la
         spin_until(node, lambda: tick() or len(statuses) >= n + 5, 10, step_s=0.02)
         assert statuses[-1].task_sequence == 2 and statuses[-1].mode == NavigationTask.MODE_DONE
         assert math.dist((robot.x, robot.y), (0.3, 0.3)) < 1e-9      # it never drove off
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.stop()
+
+
+def test_a_landmark_whose_planned_view_failed_gets_one_make_up_view(ros_domain, tmp_path, lab_bundle):
+    """Busy task on the lab's cluster 0 (entry 0), whose plan views landmark 1 once (at
+    waypoint 3). The test plays the servo (joint_states follow pan/command), the capture
+    service and the filter: every capture fuses every landmark but 1. At the end of the
+    trajectory the navigator views landmark 1 once more, from the waypoint at a planned
+    range nearest to it (makeup_waypoint), captures there, and then finishes the task."""
+    import rclpy
+    from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, NavigationTask, TaskStatus
+    from planner_core.bundle import load_bundle
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    from std_srvs.srv import Trigger
+
+    from dhc_navigation.makeup import makeup_waypoint, planned_view_ranges
+
+    bundle = load_bundle(lab_bundle)
+    cluster = next(c for c in bundle.clusters if int(c.id) == 0)
+    traj = cluster.trajectories[0]
+    wps, observe, targets = np.asarray(traj.waypoints)[:, :2], np.asarray(traj.observe), np.asarray(traj.targets)
+    never = 1
+    assert list(targets[observe]).count(never) == 1
+    priors = {int(i): np.asarray(m) for i, m in zip(bundle.landmarks.ids, bundle.landmarks.means)}
+    failed = {int(np.flatnonzero(observe & (targets == never))[0])}
+    want = makeup_waypoint(wps, priors[never], planned_view_ranges(wps, observe, targets, priors), failed, wps[-1])
+    assert want is not None and want not in failed
+
+    params = dict(bundle_path=str(lab_bundle), robot_id="r1", teammates="[r2]", observation_retries=0,
+                  observation_wait_s=0.3, pan_settle_s=0.0, max_speed_mps=0.4, waypoint_timeout_s=20.0)
+    proc = NodeProcess("dhc_navigation", "navigator", "/r1", params, tmp_path)
+    rclpy.init()
+    node = rclpy.create_node("navigator_test")
+    try:
+        robot = KinematicRobot(node, *wps[0], 0.0)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        task_pub = node.create_publisher(NavigationTask, "/r1/auction/task", latched)
+        js_pub = node.create_publisher(JointState, "/r1/joint_states", 10)
+        est_pub = node.create_publisher(LandmarkEstimateArray, "/r1/landmarks/estimates", 10)
+        pan = [0.0]
+        node.create_subscription(Float64, "/r1/pan/command", lambda m: pan.__setitem__(0, m.data), 10)
+        counts = {i: 0 for i in priors}
+        captures = []
+
+        def on_capture(request, response):
+            captures.append((robot.x, robot.y))
+            for i in counts:
+                counts[i] += i != never
+            response.success, response.message = True, "captured"
+            return response
+        node.create_service(Trigger, "/r1/stereo/capture", on_capture)
+        statuses = []
+        node.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
+
+        def tick():
+            robot.step(0.02)
+            js_pub.publish(JointState(name=["pan_joint"], position=[pan[0]]))
+            msg = LandmarkEstimateArray()
+            for i, n in counts.items():
+                e = LandmarkEstimate(landmark_id=i, n_observations=n)
+                e.position.x, e.position.y, e.position.z = (float(v) for v in priors[i])
+                msg.estimates.append(e)
+            est_pub.publish(msg)
+            return False
+
+        assert spin_until(node, lambda: tick() or any(s.ready for s in statuses), 60, step_s=0.02), proc.log()
+        task = NavigationTask(sequence=1, mode=NavigationTask.MODE_BUSY, cluster_id=0,
+                              entry_index=int(getattr(traj, "entry_index", 0)))
+        task.header.stamp = node.get_clock().now().to_msg()
+        task_pub.publish(task)
+        assert spin_until(node, lambda: tick() or any(s.task_sequence == 1 and s.finished for s in statuses),
+                          240, step_s=0.02), proc.log()
+        log = proc.log()
+        line = f"landmark {never} has no fused observation after its planned views; one more view from waypoint {want}"
+        assert log.count(line) == 1, log
+        assert f"landmark {never} not observed at waypoint {len(wps)}" in log      # the make-up view, failed too
+        # one capture per planned view and one at the make-up waypoint, the last one there
+        assert len(captures) == int(observe.sum()) + 1, captures
+        assert math.dist(captures[-1], wps[want]) <= 0.05, (captures[-1], wps[want])
     finally:
         node.destroy_node()
         rclpy.shutdown()
