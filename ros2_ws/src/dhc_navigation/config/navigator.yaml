@@ -54,7 +54,7 @@
     captures_per_observation: 1
     # wait this long for the filter to fuse the target after a capture [s] (range [0.0, 60.0]; runtime set applied)
     observation_wait_s: 1.0
-    # retries when the target was not fused: re-aim at a fresh sighting of it if there is one (reaim_min_rad), else 1st re-points with pan_jitter_rad, 2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls) (range [0, 3]; runtime set applied)
+    # retries when the target was not fused: a plain re-aim at a fresh border / one-camera sighting of it (reaim_min_rad), else 1st re-points with pan_jitter_rad, 2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded balls) (range [0, 3]; runtime set applied)
     observation_retries: 3
     # pan offset of the first retry [rad] (range [0.0, 1.0]; runtime set applied)
     pan_jitter_rad: 0.08

@@ -98,9 +98,10 @@ PARAMETERS = {
                                  {"range": (1, 100), "dynamic": True}),
     "observation_wait_s": (1.0, "wait this long for the filter to fuse the target after a capture [s]",
                            {"range": (0.0, 60.0), "dynamic": True}),
-    "observation_retries": (3, "retries when the target was not fused: re-aim at a fresh sighting of it if there "
-                               "is one (reaim_min_rad), else 1st re-points with pan_jitter_rad, 2nd / 3rd step "
-                               "sidestep_m left / right of the waypoint (parallax separates crowded balls)",
+    "observation_retries": (3, "retries when the target was not fused: a plain re-aim at a fresh border / "
+                               "one-camera sighting of it (reaim_min_rad), else 1st re-points with pan_jitter_rad, "
+                               "2nd / 3rd step sidestep_m left / right of the waypoint (parallax separates crowded "
+                               "balls)",
                                {"range": (0, 3), "dynamic": True}),
     "pan_jitter_rad": (0.08, "pan offset of the first retry [rad]", {"range": (0.0, 1.0), "dynamic": True}),
     "makeup_views": (True, "after a busy trajectory, view each landmark of the cluster that still has no fused "
