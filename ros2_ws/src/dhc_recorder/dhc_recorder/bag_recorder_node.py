@@ -39,6 +39,7 @@ from dhc_recorder.bag_writer import BagWriter
 from dhc_recorder.discovery import TopicSelector, message_class, offered_qos, subscription_qos
 from dhc_recorder.typedefs import MessageTypeError, TypeLibrary, normalize_type_name
 from dhc_ros_util import declare_parameters, run_node
+from dhc_ros_util.drain import take_pending
 
 PARAMETERS = {
     "output_dir": ("", "bag directory to create (must not exist); '' = ./bag_<YYYYmmdd-HHMMSS>"),
@@ -234,6 +235,13 @@ class BagRecorder(Node):
             self.get_logger().info(f"recording {topic} [{msgtype}]")
 
     def _on_message(self, topic, data, info):
+        self._record(topic, data, info)
+        sub = self.subs.get(topic)
+        if sub is not None:                # the backlog too: the executor takes one per cycle
+            for more, more_info in take_pending(sub, self.p["subscription_depth"]):
+                self._record(topic, more, more_info)
+
+    def _record(self, topic, data, info):
         if topic in self.image_topics and not self.images.keep(topic, data):
             return
         if topic not in self.writer.topics and topic in self.expected:
@@ -255,4 +263,4 @@ class BagRecorder(Node):
 
 
 def main(args=None):
-    return run_node(BagRecorder, args, threads=2)
+    return run_node(BagRecorder, args, threads=1)
