@@ -15,9 +15,11 @@
     # rosbag2 storage plugin: mcap (or sqlite3) (read-only)
     storage: mcap
     # messages waiting to be written before new ones are dropped [messages] (range [1, 10000000]; read-only)
-    max_queue: 2000
+    max_queue: 5000
     # history depth of each recording subscription [messages] (range [1, 100000]; read-only)
     subscription_depth: 100
+    # each callback also takes the messages already waiting in its subscription (up to subscription_depth); false: one per executor cycle, as rclpy does (a slow cycle then caps every topic's rate) (read-only)
+    drain_backlog: true
     # how often the ROS graph is polled for new topics [s] (range [0.01, 3600.0]; read-only)
     discovery_period_s: 0.5
     # write buffered messages to disk at least this often [s]; 0 = only at close (range [0.0, 3600.0]; read-only)

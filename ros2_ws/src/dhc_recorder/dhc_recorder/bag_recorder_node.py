@@ -47,9 +47,12 @@ PARAMETERS = {
     "exclude": ([""], "regular expressions (re.search on the topic name); matching topics are skipped"),
     "include_hidden": (False, "also record hidden topics (a name token starting with '_')"),
     "storage": ("mcap", "rosbag2 storage plugin: mcap (or sqlite3)"),
-    "max_queue": (2000, "messages waiting to be written before new ones are dropped [messages]",
+    "max_queue": (5000, "messages waiting to be written before new ones are dropped [messages]",
                   {"range": (1, 10000000)}),
     "subscription_depth": (100, "history depth of each recording subscription [messages]", {"range": (1, 100000)}),
+    "drain_backlog": (True, "each callback also takes the messages already waiting in its subscription (up to "
+                            "subscription_depth); false: one per executor cycle, as rclpy does (a slow cycle "
+                            "then caps every topic's rate)"),
     "discovery_period_s": (0.5, "how often the ROS graph is polled for new topics [s]", {"range": (0.01, 3600.0)}),
     "flush_period_s": (1.0, "write buffered messages to disk at least this often [s]; 0 = only at close",
                        {"range": (0.0, 3600.0)}),
@@ -236,7 +239,7 @@ class BagRecorder(Node):
 
     def _on_message(self, topic, data, info):
         self._record(topic, data, info)
-        sub = self.subs.get(topic)
+        sub = self.subs.get(topic) if self.p["drain_backlog"] else None
         if sub is not None:                # the backlog too: the executor takes one per cycle
             for more, more_info in take_pending(sub, self.p["subscription_depth"]):
                 self._record(topic, more, more_info)

@@ -109,7 +109,7 @@ class BagWriter:
         Bad storage / queue size / path (:class:`MessageTypeError` for types).
     """
 
-    def __init__(self, path, types=None, storage="mcap", max_queue=2000, flush_period_s=1.0):
+    def __init__(self, path, types=None, storage="mcap", max_queue=5000, flush_period_s=1.0):
         if storage not in _STORAGES:
             raise HardwareConfigError(f"storage: {storage!r} is not one of {sorted(_STORAGES)}")
         if not (isinstance(max_queue, int) and max_queue >= 1):

@@ -50,7 +50,7 @@ def recorder_parameters(run_dir, bag_name="bag", topics=(), exclude=DEFAULT_EXCL
         "topics": [str(t) for t in topics] or [""],
         "exclude": [str(e) for e in exclude] or [""],
         "storage": "mcap",
-        "max_queue": 2000,
+        "max_queue": 5000,
         "flush_period_s": 1.0,
         "expected_topics": robot_topics(robot_names) or [""],
     }
