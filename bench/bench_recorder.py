@@ -1,8 +1,9 @@
 """bag_recorder on a loaded machine (issue 16): the fraction of published messages that reach
-the bag, with the backlog drained in each callback (``drain_backlog: true``, the default)
-against rclpy's one message per subscription per executor cycle (``false``), same run.
+the bag with today's recorder (single-threaded executor, backlog drained in each callback:
+``drain_backlog: true``) against the recorder before (a 2-thread MultiThreadedExecutor taking
+one message per subscription per cycle, ``drain_backlog: false``), same run.
 
-Load: 40 topics of PoseStamped (the mocap/pose of a large team) at 50 Hz each, 2,000
+Load: 80 topics of PoseStamped (a large team's mocap/pose) at 25 Hz each, 2,000
 messages/s, published for ``PUBLISH_S`` by this process, while ``HOGS`` busy-loop
 processes compete for the machine's 2 cores (as a 4-robot mission's ~30 processes do).
 """
@@ -17,10 +18,41 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "integration"))
 sys.path.insert(0, str(ROOT / "tests"))            # domain_lease
 
-TOPICS = 40
-RATE_HZ = 50.0
+TOPICS = 80
+RATE_HZ = 25.0
 PUBLISH_S = 10.0
-HOGS = 4
+HOGS = 12
+
+
+class _OldRecorder:
+    """The recorder as it ran before: run_node(BagRecorder, threads=2), no draining."""
+
+    def __init__(self, params, log_dir):
+        import signal
+        self._signal = signal
+        code = ("import sys; from dhc_ros_util import run_node; "
+                "from dhc_recorder.bag_recorder_node import BagRecorder; "
+                "sys.exit(run_node(BagRecorder, sys.argv, threads=2))")
+        args = [sys.executable, "-c", code, "--ros-args", "-r", "__node:=bag_recorder"]
+        for k, v in params.items():
+            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        self.log_path = pathlib.Path(log_dir) / "old_bag_recorder.log"
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def log(self):
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self, timeout=60):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, self._signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, self._signal.SIGKILL)
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
 
 
 def _cpu_s(pid):
@@ -39,8 +71,11 @@ def _record(tmp, drain):
 
     bag = tmp / f"bag_drain_{str(drain).lower()}"
     topics = [f"/r{k}/mocap/pose" for k in range(TOPICS)]
-    proc = NodeProcess("dhc_recorder", "bag_recorder", "/",
-                       {"output_dir": str(bag), "drain_backlog": drain, "discovery_period_s": 0.2}, tmp)
+    params = {"output_dir": str(bag), "drain_backlog": drain, "discovery_period_s": 0.2}
+    if drain:
+        proc = NodeProcess("dhc_recorder", "bag_recorder", "/", params, tmp)
+    else:
+        proc = _OldRecorder(params, tmp)
     rclpy.init()
     node = rclpy.create_node("recorder_bench")
     hogs = []
@@ -80,7 +115,7 @@ def _record(tmp, drain):
 
 
 def bench_recorder_under_load():
-    """Recorded fraction of 40 x 50 Hz topics at load ~6 on 2 cores: drained vs one per cycle."""
+    """Recorded fraction of 80 x 25 Hz topics with 12 busy processes on 2 cores: today vs before."""
     from bench_ros import _lease_domain
     lease = _lease_domain()
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="dhc-bench-recorder-"))
@@ -97,9 +132,9 @@ def bench_recorder_under_load():
     on, off = runs[True], runs[False]
     return {
         "measured": {f"drained_{k}": v for k, v in on.items()},
-        "baseline": {f"one_per_cycle_{k}": v for k, v in off.items()},
+        "baseline": {f"before_mte_one_per_cycle_{k}": v for k, v in off.items()},
         "ratio": on["recorded_fraction_mean"] / max(off["recorded_fraction_mean"], 1e-9),
-        "ratio_meaning": "recorded fraction drained / one message per executor cycle (same load, same run)",
+        "ratio_meaning": "recorded fraction today / before (2-thread executor, one message per cycle), same load",
         "target": "every published message recorded (fraction 1.0) with the backlog drained",
         "met": on["recorded_fraction_min"] >= 0.999,
     }
