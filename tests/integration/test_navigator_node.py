@@ -3,6 +3,7 @@ target is reached within tolerance; a transit target a stopped teammate stands n
 (a failed robot parked on a cluster's entry pose) is given up after the re-planning
 timeout and reported finished, instead of being chased for ever."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ import pytest
 from rosutil import NodeProcess, spin_until
 
 TIMEOUT_S = 1.5          # waypoint_timeout_s of the node under test
+MAX_STEP_S = 0.1         # longest interval the kinematic robot integrates in one step [s]
+DEADMAN_S = 0.5          # the robot stops when cmd_vel has been silent this long [s]
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +32,7 @@ class KinematicRobot:
         self.node, self.x, self.y, self.yaw = node, x, y, yaw
         self.v = self.w = 0.0
         self.frames = set()                     # frame ids of stamped commands
+        self._last_step = self._last_cmd = None  # time.monotonic() of the last step / command
         self.pub = node.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
         node.create_subscription(TwistStamped if stamped else Twist, "/r1/cmd_vel", self._on_cmd, 10)
         self._msg_type = PoseStamped
@@ -38,8 +42,19 @@ class KinematicRobot:
             self.frames.add(msg.header.frame_id)
             msg = msg.twist
         self.v, self.w = msg.linear.x, msg.angular.z
+        self._last_cmd = time.monotonic()
 
-    def step(self, dt):
+    def step(self):
+        """Integrate the current command over the wall-clock time since the last step
+        (at most MAX_STEP_S: a stalled test process does not make the robot jump), and
+        stop when commands have been silent for DEADMAN_S, as the base driver does.
+        The spin loop calls this once per callback, so a fixed dt per call would make the
+        robot move faster than commanded whenever messages arrive quickly."""
+        now = time.monotonic()
+        dt = 0.0 if self._last_step is None else min(now - self._last_step, MAX_STEP_S)
+        self._last_step = now
+        if self._last_cmd is None or now - self._last_cmd > DEADMAN_S:
+            self.v = self.w = 0.0
         self.x += self.v * math.cos(self.yaw) * dt
         self.y += self.v * math.sin(self.yaw) * dt
         self.yaw += self.w * dt
@@ -76,7 +91,7 @@ def run_transit(tmp_path, bundle, start, target, mate, stamped=False, robot_out=
         node.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
 
         def tick():
-            robot.step(0.02)
+            robot.step()
             m = TaskStatus(robot_id="r2")
             m.position.x, m.position.y = mate
             mate_pub.publish(m)
@@ -152,7 +167,7 @@ def test_late_older_task_never_replaces_the_current_one(ros_domain, tmp_path, la
         node.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
 
         def tick():
-            robot.step(0.02)
+            robot.step()
             return False
 
         old = NavigationTask(sequence=1, mode=NavigationTask.MODE_TRANSIT, cluster_id=0, entry_index=-1)
@@ -231,7 +246,7 @@ def test_a_landmark_whose_planned_view_failed_gets_one_make_up_view(ros_domain, 
         node.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
 
         def tick():
-            robot.step(0.02)
+            robot.step()
             js_pub.publish(JointState(name=["pan_joint"], position=[pan[0]]))
             msg = LandmarkEstimateArray()
             for i, n in counts.items():
