@@ -134,7 +134,8 @@ def replay_every_robot(run_dir, robots):
                 unexplained.append(lid)
         out[robot] = {"matches": res.matches_recorded(), "max_mean_diff_m": d.get("max_mean_diff_m"),
                       "pairs": res.pairs, "fused": res.fused, "pair_differences": res.pair_differences,
-                      "unexplained": unexplained, "warnings": res.warnings}
+                      "unexplained": unexplained, "warnings": res.warnings, "skipped_pairs": res.skipped,
+                      "decision_records": res.decision_records, "decision_gaps": res.decision_gaps}
     (run_dir / "replay.json").write_text(json.dumps(out, indent=1))
     return out
 

@@ -25,7 +25,7 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
     from dhc_hardware.vision.colors import default_color_table
     from dhc_hardware.vision.renderer import SyntheticStereoRenderer
     from dhc_hardware.vision.rig import RigMount, RigPose
-    from dhc_interfaces.msg import LandmarkEstimateArray, LandmarkSighting, StereoObservation
+    from dhc_interfaces.msg import LandmarkEstimateArray, LandmarkSighting, PairDecision, StereoObservation
     from geometry_msgs.msg import PoseStamped
     from planner_core.bundle import load_bundle
     from sensor_msgs.msg import Image, JointState
@@ -46,6 +46,8 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
         est, obs = [], []
         node.create_subscription(LandmarkEstimateArray, "/r1/landmarks/estimates", est.append, 10)
         node.create_subscription(StereoObservation, "/r1/landmarks/observations", obs.append, 10)
+        decisions = []
+        node.create_subscription(PairDecision, "/r1/landmarks/pair_decisions", decisions.append, 50)
         pose_pub = node.create_publisher(PoseStamped, "/r1/mocap/pose", 10)
         js_pub = node.create_publisher(JointState, "/r1/joint_states", 10)
         img_pubs = [node.create_publisher(Image, f"/r1/stereo/{s}/image_raw", 5) for s in ("left", "right")]
@@ -81,6 +83,15 @@ def test_good_pair_fused_bad_pairs_rejected(ros_domain, tmp_path, lab_bundle):
         assert np.all(np.linalg.eigvalsh(np.array(o.covariance).reshape(3, 3)) > 0)
         assert spin_until(node, lambda: any(e.color == "red" and e.n_observations == 1
                                             for e in est[-1].estimates), 5)
+        # one decision record per pair, in order: zero disparity (processed, nothing fused),
+        # wrong size (bad_image), the good pair (processed, red fused)
+        assert spin_until(node, lambda: len(decisions) >= 3, 5)
+        red_id = int(lm.ids[list(lm.colors).index("red")])
+        assert [(d.sequence, d.outcome, list(d.fused_landmark_ids)) for d in decisions[:3]] == \
+            [(0, "processed", []), (1, "bad_image", []), (2, "processed", [red_id])]
+        assert (decisions[2].header.stamp.sec, decisions[2].header.stamp.nanosec) == \
+            (o.header.stamp.sec, o.header.stamp.nanosec)
+        assert all(d.robot_id == "r1" and d.header.frame_id == "map" and 0.0 <= d.wait_s < 20.0 for d in decisions)
         # red 0.17 m to the left of where the rig points (23 deg at 0.4 m): out of the left
         # image, in the right one: not measured, but sighted within 0.05 rad of its bearing
         sightings = []

@@ -60,7 +60,7 @@ def _stamp(msg, t_ns):
 
 
 def record_run(run_dir, images=True, observations=True, estimates=True, late_pose=False, swing=None,
-               params=None, relative=False, early=0):
+               params=None, relative=False, early=0, decisions=True, late_inputs=None, unreceived=None):
     """Drive a real TriangulationKf through the stations; return (bag path, node estimator, counts).
 
     ``late_pose``: the pose and pan stamped at the capture reach the node before the
@@ -71,6 +71,11 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
     as the launcher writes it (paths inside the run relative) and the node runs in the run.
     ``early``: pairs (with their poses) recorded 3 s apart before the node runs (the
     recorder subscribed first): in the bag, never seen by the node.
+    ``decisions``: the node's landmarks/pair_decisions are recorded.
+    ``late_inputs``: index of a station whose capture-time pose and pan reach the node only
+    after it gave up waiting (``input_wait_s`` must then be short, e.g. 0.05 s), while the
+    recorder has them in time. ``unreceived``: index of a station whose images the
+    recorder has and the node never receives.
     """
     import rclpy
     from dhc_bringup.team import NodeSpec, write_params_file
@@ -100,6 +105,7 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
         out = []
         node.obs_pub.publish = lambda m: out.append((f"/{ROBOT}/landmarks/observations", m))
         node.est_pub.publish = lambda m: out.append((f"/{ROBOT}/landmarks/estimates", m))
+        node.decision_pub.publish = lambda m: out.append((f"/{ROBOT}/landmarks/pair_decisions", m))
         table = default_color_table()
         renderer = SyntheticStereoRenderer(node.camera, list(IDS), [table[c].bgr for c in COLORS], TRUTH, seed=5)
         rng = np.random.default_rng(11)
@@ -110,8 +116,10 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
                   f"/{ROBOT}/stereo/left/image_raw": "sensor_msgs/msg/Image",
                   f"/{ROBOT}/stereo/right/image_raw": "sensor_msgs/msg/Image",
                   f"/{ROBOT}/landmarks/observations": "dhc_interfaces/msg/StereoObservation",
-                  f"/{ROBOT}/landmarks/estimates": "dhc_interfaces/msg/LandmarkEstimateArray"}
-        keep = {f"/{ROBOT}/landmarks/observations": observations, f"/{ROBOT}/landmarks/estimates": estimates}
+                  f"/{ROBOT}/landmarks/estimates": "dhc_interfaces/msg/LandmarkEstimateArray",
+                  f"/{ROBOT}/landmarks/pair_decisions": "dhc_interfaces/msg/PairDecision"}
+        keep = {f"/{ROBOT}/landmarks/observations": observations, f"/{ROBOT}/landmarks/estimates": estimates,
+                f"/{ROBOT}/landmarks/pair_decisions": decisions}
         for t, typ in topics.items():
             if keep.get(t, images):
                 writer.add_topic(t, typ, qos)
@@ -163,12 +171,15 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
                 ps.pose.position.y = y + float(rng.normal(0, 0.001))
                 my = yaw + float(rng.normal(0, 0.002))
                 ps.pose.orientation.z, ps.pose.orientation.w = math.sin(my / 2), math.cos(my / 2)
-                node._on_pose(ps)
                 js = JointState()
                 _stamp(js, t_cap + dt * 1_000_000)
                 off = 0.05 if k == swing and dt <= -200 else 0.0
                 js.name, js.position = ["pan_joint"], [pan + off + float(rng.normal(0, 0.001))]
-                node._on_joints(js)
+                if k == late_inputs and dt == 0:
+                    node_late = (ps, js)
+                else:
+                    node._on_pose(ps)
+                    node._on_joints(js)
                 if late_pose and dt == 0:
                     late = [(f"/{ROBOT}/mocap/pose", ps), (f"/{ROBOT}/joint_states", js)]
                 else:
@@ -182,7 +193,14 @@ def record_run(run_dir, images=True, observations=True, estimates=True, late_pos
                 m.encoding, m.step = "bgr8", img.shape[1] * 3
                 m.data = img.tobytes()
                 emit(f"/{ROBOT}/stereo/{('left', 'right')[side]}/image_raw", m)
-                node._on_image(side, m)
+                if k != unreceived:
+                    node._on_image(side, m)
+            if k == late_inputs:                    # the node gives up waiting, then they come
+                import time
+                time.sleep(float(node.p["input_wait_s"]) + 0.01)
+                node._drain()
+                node._on_pose(node_late[0])
+                node._on_joints(node_late[1])
             for topic, msg in late:
                 emit(topic, msg)
             flush_published()
@@ -256,8 +274,12 @@ def test_pair_imaged_while_the_servo_swings_is_rejected_live_and_in_replay(tmp_p
 
 def test_pairs_recorded_before_the_robot_ran_are_named_and_skipped(tmp_path, ros_domain, capsys):
     """The recorder had the cameras before triangulation_kf ran: those pairs never reached
-    the robot. Its prior-only estimates, recorded after them, prove it; the replay skips them."""
-    bag, est, counts = record_run(tmp_path / "run", early=2)
+    the robot. Its prior-only estimates, recorded after them, prove it; the replay skips them.
+    (A bag without the robot's landmarks/pair_decisions: with them, those pairs have no
+    record and are skipped as robot_not_received, test_replay_decisions.)"""
+    bag, est, counts = record_run(tmp_path / "run", early=2, decisions=False)
+    with_records = replay_bag(record_run(tmp_path / "records", early=2)[0])
+    assert with_records.skipped == {"robot_not_received": 2} and with_records.matches_recorded(1e-9)
     res = replay_bag(bag)
     assert res.skipped == {"before_robot_ready": 2}
     assert res.pairs == len(STATIONS) and res.matches_recorded(1e-9) and not res.pair_differences

@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LandmarkEstimateArray.msg"
   "msg/LandmarkSighting.msg"
   "msg/NavigationTask.msg"
+  "msg/PairDecision.msg"
   "msg/StereoObservation.msg"
   "msg/TaskStatus.msg"
   DEPENDENCIES ${dhc_msg_deps}

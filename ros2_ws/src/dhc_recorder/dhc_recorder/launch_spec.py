@@ -14,6 +14,7 @@ DEFAULT_EXCLUDE = ("^/parameter_events$", "/fake/(base|pan)_truth$")
 ROBOT_TOPICS = (
     ("landmarks/observations", "dhc_interfaces/msg/StereoObservation", False),
     ("landmarks/estimates", "dhc_interfaces/msg/LandmarkEstimateArray", False),
+    ("landmarks/pair_decisions", "dhc_interfaces/msg/PairDecision", False),
     ("stereo/left/image_raw", "sensor_msgs/msg/Image", False),
     ("stereo/right/image_raw", "sensor_msgs/msg/Image", False),
     ("mocap/pose", "geometry_msgs/msg/PoseStamped", False),

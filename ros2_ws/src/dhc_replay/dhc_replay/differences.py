@@ -147,7 +147,7 @@ def _explain(stamp, mine, theirs, samples, rig_of):
 
 
 def pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns=math.inf, samples=None,
-                     rig_of=None):
+                     rig_of=None, decisions=None):
     """Pairs whose fused observations differ from the recorded ``landmarks/observations``, and why.
 
     Parameters
@@ -168,6 +168,9 @@ def pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns
         The bag's poses and pan angles; with ``rig_of``, differing points are explained.
     rig_of : callable, optional
         ``rig_of((x, y, yaw), pan)`` -> rig pose (the estimator's :meth:`rig_pose`).
+    decisions : RobotDecisions, optional
+        The robot's recorded per-pair decisions: a pair the robot fused nothing from is
+        then named with the robot's own outcome.
 
     Returns
     -------
@@ -210,6 +213,15 @@ def pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns
                 if skipped_at[stamp].startswith("inputs_late") else "")
         elif theirs and stamp not in pair_log:
             why = "the robot fused a pair whose images are not in the bag"
+        elif mine and not theirs and decisions and decisions.outcome(stamp) not in (None, "processed"):
+            why = (f"the robot rejected the whole pair ({decisions.outcome(stamp)}) where the replay did not: "
+                   f"its pose / pan samples at the stamp differ from the bag's")
+        elif mine and not theirs and decisions and decisions.outcome(stamp) == "processed":
+            ids = decisions.by_stamp[int(stamp)].fused
+            why = (f"the robot fused landmarks {list(ids)} from this pair, but their observations are not in the "
+                   f"bag (the recorder lost them)" if ids else
+                   "the robot processed the pair and fused nothing from it: its detection, gate or filter "
+                   "state differed from the replay's")
         elif mine and not theirs and first_est is not None and t_log is not None and t_log < first_est:
             why = (f"the pair was recorded {(first_est - t_log) * 1e-9:.2f} s before the robot's first "
                    f"landmarks/estimates: its triangulation_kf was not running yet")

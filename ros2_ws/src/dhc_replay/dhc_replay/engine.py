@@ -34,6 +34,7 @@ from dhc_triangulation.estimator import StampedHistory, pan_from_joint_state, st
 
 from .estimator_setup import (build_estimator, calibration_difference, calibration_from_camera_info,
                               priors_from_bundle, priors_from_estimates, resolve_run_params)
+from .decisions import RobotDecisions
 from .differences import InputSamples, fused_of_observation, pair_differences, quaternion_matrix  # noqa: F401 (API)
 from .pairs import image_array, image_pairs, robot_ready_ns  # noqa: F401 (API)
 from .topics import DEFAULT_TOPICS, TopicMap, collect, select_robot, topics_of_type  # noqa: F401 (API)
@@ -93,6 +94,8 @@ class ReplayResult:
     camera_source: str = ""
     warnings: list = dataclasses.field(default_factory=list)
     pair_differences: list = dataclasses.field(default_factory=list)
+    decision_records: int = 0          # the robot's landmarks/pair_decisions records in the bag
+    decision_gaps: int = 0             # records missing from their sequence (lost by the recorder)
 
     @property
     def observations_per_s(self):
@@ -139,6 +142,7 @@ class ReplayResult:
             "observations_per_s": self.observations_per_s,
             "namespace": self.namespace, "topics": dict(self.topics), "camera_source": self.camera_source,
             "warnings": list(self.warnings), "pair_differences": list(self.pair_differences),
+            "decision_records": self.decision_records, "decision_gaps": self.decision_gaps,
         }
 
 
@@ -433,9 +437,13 @@ def _replay_images(setup, kinds, decode, result, pacer, pose_lookup):
         msg = decode(raw)
         if msg is not None:
             fused_by_robot.add(stamp_ns(msg.header))
+    decisions = RobotDecisions(kinds.get("decisions", []), decode)
+    result.decision_records = len(decisions.by_stamp)
+    result.decision_gaps = decisions.gaps
     for key, left, right, pose, pan in image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup,
                                                    skipped_at=skipped_at, robot_ready_ns=ready_ns,
-                                                   input_delays=delays, fused_by_robot=fused_by_robot):
+                                                   input_delays=delays, fused_by_robot=fused_by_robot,
+                                                   decisions=decisions):
         out = setup.estimator.process_pair(left, right, pose, pan, key)
         result.pairs += 1
         result.fused += len(out.fused)
@@ -444,4 +452,5 @@ def _replay_images(setup, kinds, decode, result, pacer, pose_lookup):
     samples = InputSamples(kinds, decode, setup.params.get("pan_joint", "pan_joint"))
     result.pair_differences = pair_differences(kinds, decode, fused_at, skipped_at, delays,
                                                float(setup.params.get("input_wait_s", math.inf)) * 1e9,
-                                               samples=samples, rig_of=setup.estimator.rig_pose)
+                                               samples=samples, rig_of=setup.estimator.rig_pose,
+                                               decisions=decisions)

@@ -61,7 +61,7 @@ def robot_ready_ns(kinds, decode, params, margin_s=1.0):
 
 
 def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipped_at=None, robot_ready_ns=None,
-                input_delays=None, fused_by_robot=()):
+                input_delays=None, fused_by_robot=(), decisions=None):
     """The usable image pairs of one robot, as the node would have processed them.
 
     Feeds the mocap poses and pan angles (the ``pan_joint`` entry of ``joint_states``, by
@@ -75,7 +75,10 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
     images (``unpaired_image``), and the pairs completed before ``robot_ready_ns``
     (receive time, ns; :func:`robot_ready_ns`) that the robot provably fused nothing from
     (``before_robot_ready``; never a pair in ``fused_by_robot``, the stamps of its
-    recorded observations). Rectifies when the calibration needs it.
+    recorded observations). With ``decisions`` (:class:`dhc_replay.decisions.RobotDecisions`,
+    the robot's own records), the pairs whose recorded decision depended on arrival times
+    are skipped as recorded (``robot_inputs_late``, ``robot_unpaired_image``,
+    ``robot_not_received``). Rectifies when the calibration needs it.
 
     Yields
     ------
@@ -140,6 +143,11 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
         if input_delays is not None:
             input_delays[key] = max((ready_at[k](key) - pair[2] for k in ("pose", "joints") if arrivals[k]),
                                     default=0)
+        honoured = decisions.honoured(key) if decisions else None
+        if honoured is not None:
+            skip(honoured[0], key)
+            skipped_at[key] = honoured[1]
+            continue
         if robot_ready_ns is not None and pair[2] < robot_ready_ns and key not in fused_by_robot:
             skip("before_robot_ready", key)
             continue

@@ -38,7 +38,8 @@ def parse_args(argv=None):
     g = p.add_argument_group("topics (relative: under the namespace; absolute: as given)")
     for kind, flag in (("left", "--left-image"), ("right", "--right-image"), ("left_info", "--left-info"),
                        ("right_info", "--right-info"), ("pose", "--pose"), ("joints", "--joint-states"),
-                       ("observations", "--observations"), ("estimates", "--estimates")):
+                       ("observations", "--observations"), ("estimates", "--estimates"),
+                       ("decisions", "--pair-decisions")):
         from .topics import DEFAULT_TOPICS
         g.add_argument(flag, dest=f"topic_{kind}", metavar="TOPIC",
                        help=f"default {DEFAULT_TOPICS[kind]} (Image or CompressedImage for images)"

@@ -23,6 +23,7 @@ DEFAULT_TOPICS = {
     "joints": "joint_states",
     "observations": "landmarks/observations",
     "estimates": "landmarks/estimates",
+    "decisions": "landmarks/pair_decisions",
 }
 #: Kinds whose presence makes a namespace a robot that can be replayed.
 _ROBOT_KINDS = ("left", "observations", "estimates")
@@ -55,6 +56,7 @@ class TopicMap:
     joints: str = DEFAULT_TOPICS["joints"]
     observations: str = DEFAULT_TOPICS["observations"]
     estimates: str = DEFAULT_TOPICS["estimates"]
+    decisions: str = DEFAULT_TOPICS["decisions"]
 
     @classmethod
     def from_options(cls, **names):

@@ -9,7 +9,10 @@ Publishes every accepted ``landmarks/observations`` (dhc_interfaces/StereoObserv
 and ``landmarks/estimates`` (LandmarkEstimateArray) after each update and at 1 Hz. A ball
 that was seen but not measured (cut by the image border, partly occluded, in one camera
 only) is published on ``landmarks/sightings`` (LandmarkSighting: roughly where it is), so
-that the navigator can re-aim the rig at it.
+that the navigator can re-aim the rig at it. Every pair received (and every image whose
+other half never came) gets one ``landmarks/pair_decisions`` record (PairDecision: its
+outcome and the landmarks fused), so that a replay can honour the decisions that depended
+on arrival times.
 Rejected measurements (NaN, disparity, outside the image or the calibration, beyond
 ``max_range_m``, innovation outside the gate, unknown colour) are logged with the
 reason and counted; they never reach the filter.
@@ -30,7 +33,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
-from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, LandmarkSighting, StereoObservation
+from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray, LandmarkSighting, PairDecision, StereoObservation
 from dhc_ros_util import RELIABLE, SENSOR_BUFFERED, PoseFrameFilter, declare_parameters, run_node, sensor_qos
 from dhc_triangulation.estimator import (Rejected, StampedHistory, build_estimator, image_to_array,
                                          pan_from_joint_state, stamp_ns, yaw_of)
@@ -103,6 +106,8 @@ class TriangulationKf(Node):
         self.obs_pub = self.create_publisher(StereoObservation, "landmarks/observations", RELIABLE)
         self.est_pub = self.create_publisher(LandmarkEstimateArray, "landmarks/estimates", RELIABLE)
         self.sighting_pub = self.create_publisher(LandmarkSighting, "landmarks/sightings", RELIABLE)
+        self.decision_pub = self.create_publisher(PairDecision, "landmarks/pair_decisions", RELIABLE)
+        self._decisions = 0                    # sequence number of the next PairDecision
         self.pose_frames = PoseFrameFilter(self.get_logger(), self.p["mocap_frame_ids"])
         images = sensor_qos(self.p["image_reliability"], 5, "image_reliability")
         self.create_subscription(PoseStamped, "mocap/pose", self._on_pose, SENSOR_BUFFERED)
@@ -141,6 +146,7 @@ class TriangulationKf(Node):
             if not ready:
                 self._log_rejection(Rejected("inputs_late", f"no pose / pan angle stamped at or after the "
                                                            f"image within {self.p['input_wait_s']} s"))
+                self._decide(left.header.stamp, PairDecision.OUTCOME_INPUTS_LATE, t_received)
                 continue
             self._process(left, right, t_received)
 
@@ -153,8 +159,18 @@ class TriangulationKf(Node):
             self.waiting.append((pair[0], pair[1], pair[2]))
             self._drain()
         for k in [k for k, v in self.pending.items() if time.monotonic() - v[2] > 5.0]:
-            del self.pending[k]           # half pairs never completed
+            half = self.pending.pop(k)    # half pairs never completed
             self._log_rejection(Rejected("unpaired_image", "no image of the other camera within 5 s"))
+            self._decide((half[0] if half[0] is not None else half[1]).header.stamp, PairDecision.OUTCOME_UNPAIRED_IMAGE, half[2])
+
+    def _decide(self, stamp, outcome, t_received, fused=()):
+        """Publish this pair's PairDecision (``stamp``: the images' builtin_interfaces/Time)."""
+        m = PairDecision(robot_id=self.p["robot_id"], sequence=self._decisions, outcome=outcome,
+                         fused_landmark_ids=[int(f.landmark_id) for f in fused],
+                         wait_s=float(time.monotonic() - t_received))
+        m.header.stamp, m.header.frame_id = stamp, self.p["map_frame"]
+        self._decisions = (self._decisions + 1) % 2 ** 32
+        self.decision_pub.publish(m)
 
     def _log_rejection(self, r):
         """Log every rejection reason at most once per second, with the count suppressed since."""
@@ -173,10 +189,12 @@ class TriangulationKf(Node):
         pose, pan = self.poses.at(stamp), self.pans.at(stamp)
         if pose is None or pan is None:
             self._log_rejection(Rejected("no_pose", "no mocap pose / pan angle at the image stamp"))
+            self._decide(left_msg.header.stamp, PairDecision.OUTCOME_NO_POSE, t_received)
             return
         moving = self.motion_limits.check(self.poses, self.pans, stamp)
         if moving is not None:
             self._log_rejection(moving)
+            self._decide(left_msg.header.stamp, PairDecision.OUTCOME_RIG_MOVING, t_received)
             return
         try:
             left, right = image_to_array(left_msg), image_to_array(right_msg)
@@ -185,11 +203,13 @@ class TriangulationKf(Node):
                                  f"{(self.camera.height, self.camera.width)}")
         except ValueError as exc:
             self._log_rejection(Rejected("bad_image", str(exc)))
+            self._decide(left_msg.header.stamp, PairDecision.OUTCOME_BAD_IMAGE, t_received)
             return
         if self.needs_rectify:
             from dhc_hardware.camera.base import StereoFrame
             left, right = self.calibration.rectify(StereoFrame(left, right, 0, 0, 0))
         result = self.estimator.process_pair(left, right, pose, pan, stamp)
+        self._decide(left_msg.header.stamp, PairDecision.OUTCOME_PROCESSED, t_received, result.fused)
         for r in result.rejected:
             self._log_rejection(r)
         for f in result.fused:
