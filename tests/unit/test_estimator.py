@@ -127,6 +127,39 @@ def test_history_between_includes_the_sample_in_effect_at_the_start():
     assert StampedHistory().between(0, 10) == []
 
 
+def test_history_spanning_adds_the_first_reading_after_the_window():
+    from dhc_triangulation.estimator import StampedHistory
+    h = StampedHistory()
+    for t, v in ((30, "c"), (0, "a"), (10, "b"), (50, "d"), (70, "e")):
+        h.add(t, v)
+    assert h.spanning(15, 40) == ["b", "c", "d"]
+    assert h.spanning(10, 10) == ["b", "c"]
+    assert h.spanning(60, 70) == ["d", "e"]              # a reading at the end is inside, none after
+    assert h.spanning(80, 90) == ["e"]
+    assert StampedHistory().spanning(0, 10) == []
+
+
+def test_motion_limits_reject_a_pan_not_read_during_the_window():
+    """The 3-robot mission case (servo driver stalled under load): the last pan reading is
+    0.83 s before the image (1.583 rad), the next 0.16 s after it (1.786 rad). Nothing was
+    read in the window, so the pair was taken as still and triangulated with a pan 11.6 deg
+    off: cyan 9.8 cm wrong, NEES 1211. The bracketing readings show the swing."""
+    from dhc_triangulation.estimator import MotionLimits, StampedHistory
+    stamp = 10_000_000_000
+    poses, pans = StampedHistory(), StampedHistory()
+    for dt in range(-1000, 300, 20):                 # mocap at 50 Hz, the robot standing
+        poses.add(stamp + dt * 1_000_000, (-0.401, 0.499, -0.015))
+    pans.add(stamp - 830_000_000, 1.583)
+    pans.add(stamp + 159_000_000, 1.786)
+    r = MotionLimits().check(poses, pans, stamp)
+    assert r is not None and r.reason == "rig_moving" and "pan moved 11.63 deg" in r.detail
+    # a still servo read as rarely is still
+    still = StampedHistory()
+    still.add(stamp - 830_000_000, 1.786)
+    still.add(stamp + 159_000_000, 1.7861)
+    assert MotionLimits().check(poses, still, stamp) is None
+
+
 def test_motion_limits_reject_a_servo_still_swinging():
     from dhc_triangulation.estimator import MotionLimits
     # the mission case: joint readings 0.21 -> 0.36 rad 50 ms apart, image right after arrival
