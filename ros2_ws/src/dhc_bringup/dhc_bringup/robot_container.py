@@ -4,7 +4,7 @@ This is what a ROS 2 component container (``rclcpp_components``) does for C++ no
 for our Python nodes: the team file's ``composition: robot`` makes the launcher start
 one ``robot_container`` per robot instead of one process per node::
 
-    robot_container --node create_driver --node servo_driver ... --threads 4 \\
+    robot_container --node create_driver --node servo_driver ... \\
         --ros-args -r __ns:=/r1 --params-file params/r1__create_driver.yaml ...
 
 Every node is built by its own class (:data:`COMPONENTS`) with its usual name, under the
@@ -13,7 +13,11 @@ files (the launcher writes the same ``params/<robot>__<node>.yaml`` files as in
 process-per-node mode), so names, namespaces, parameters and topics are the same; the
 lifecycle manager, when there is one, runs in the same process and manages the drivers
 through their services as before. All nodes share one DDS participant and one
-multi-threaded executor (:func:`dhc_ros_util.run_nodes`).
+single-threaded executor (:func:`dhc_ros_util.run_nodes`; ``--threads N`` > 1 gives a
+multi-threaded one), as ``rclcpp_components``' ``component_container`` does: every
+service call between them is asynchronous, and the stereo driver's fake cameras take the
+world's truth on a thread of their own (:mod:`dhc_stereo_driver.truth_listener`), so no
+callback waits for another callback of the same executor.
 
 Crash isolation is per process: an exception that escapes one node's constructor or
 callback ends the whole container (status 1), so the robot loses all its nodes at once;
@@ -37,9 +41,9 @@ COMPONENTS = {
     "auction_coordinator": "dhc_auction.auction_coordinator_node:AuctionCoordinator",
     "lifecycle_manager": "dhc_lifecycle_manager.lifecycle_manager_node:LifecycleManager",
 }
-#: Executor worker threads of a container: the stereo driver blocks one while it waits
-#: for the fake world's truth at an image stamp, and the truth callbacks need another.
-DEFAULT_THREADS = 4
+#: Executor worker threads of a container (1: a SingleThreadedExecutor; rclpy's
+#: multi-threaded executor costs more CPU than the callbacks it runs on an idle robot).
+DEFAULT_THREADS = 1
 
 
 class ContainerError(ValueError):

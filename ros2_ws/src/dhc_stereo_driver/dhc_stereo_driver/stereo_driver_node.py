@@ -13,7 +13,9 @@ Backends (selected by :func:`dhc_hardware.factory.open_stereo_capture`):
 shows the world as it was at its image stamp, like a real exposure: the capture waits
 (at most ``truth_wait_s``) until the fake world's truth stamped at or after that instant
 has arrived and renders from the truth interpolated there, however late the messages
-come on a loaded machine.
+come on a loaded machine. The truth is received by a hidden helper node on a thread of its
+own (:mod:`dhc_stereo_driver.truth_listener`), so the driver runs on a single-threaded
+executor, alone or composed with a robot's other nodes.
 
 Frames (``frame_prefix`` + name; the team launcher sets the prefix ``<robot>/``): the left
 image and camera_info are in ``left_frame``, the right ones in ``right_frame``, the two
@@ -105,12 +107,13 @@ class StereoDriver(Node):
                      self.create_publisher(CameraInfo, "stereo/right/camera_info", IMAGES))
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self._start_tf()
+        self.truth = None
         if self.p["use_fake_hardware"]:
-            self.create_subscription(PoseStamped, "fake/base_truth", self._on_base_truth, RELIABLE,
-                                     callback_group=cb)
-            self.create_subscription(JointState, "fake/pan_truth", self._on_pan_truth, RELIABLE, callback_group=cb)
-            self.create_subscription(LandmarkEstimateArray, "/fake_world/landmarks", self._on_world,
-                                     LATCHED, callback_group=cb)
+            from dhc_stereo_driver.truth_listener import TruthListener
+            self.truth = TruthListener(self, [(PoseStamped, "fake/base_truth", self._on_base_truth, RELIABLE),
+                                              (JointState, "fake/pan_truth", self._on_pan_truth, RELIABLE),
+                                              (LandmarkEstimateArray, "/fake_world/landmarks", self._on_world,
+                                               LATCHED)])
         else:
             self._open_real()
         self.create_service(Trigger, "stereo/capture", self._on_capture,
@@ -118,6 +121,12 @@ class StereoDriver(Node):
         if self.p["rate_hz"] > 0:
             self.create_timer(1.0 / self.p["rate_hz"], self._stream, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(1.0, self._publish_diagnostics, callback_group=cb)
+
+    def destroy_node(self):
+        if self.truth is not None:
+            self.truth.destroy()
+            self.truth = None
+        return super().destroy_node()
 
     # frames ------------------------------------------------------------------------------------
     def _mount(self):
@@ -305,4 +314,4 @@ class StereoDriver(Node):
 
 
 def main(args=None):
-    return run_node(StereoDriver, args)
+    return run_node(StereoDriver, args, threads=1)
