@@ -118,7 +118,10 @@ def test_container_arguments(tmp_path):
     pfile.write_text("/r1/navigator:\n  ros__parameters:\n    max_speed_mps: 0.2\n")
     opts = parse_args(["--node", "navigator", "--node", "servo_driver", "--ros-args", "-r", "__ns:=/r1",
                        "--params-file", str(pfile)])
-    assert opts.nodes == ["navigator", "servo_driver"] and opts.threads == 1     # single-threaded
+    assert opts.nodes == ["navigator", "servo_driver"] and opts.executor == "events"
+    assert parse_args(["--node", "navigator", "--executor", "single"]).executor == "single"
+    with pytest.raises(SystemExit):
+        parse_args(["--node", "navigator", "--executor", "tokio"])
     assert parse_args(["--node", "navigator", "--threads", "2"]).threads == 2
     with pytest.raises(SystemExit):
         parse_args(["--node", "navigator", "--threads", "0"])

@@ -13,11 +13,15 @@ files (the launcher writes the same ``params/<robot>__<node>.yaml`` files as in
 process-per-node mode), so names, namespaces, parameters and topics are the same; the
 lifecycle manager, when there is one, runs in the same process and manages the drivers
 through their services as before. All nodes share one DDS participant and one
-single-threaded executor (:func:`dhc_ros_util.run_nodes`; ``--threads N`` > 1 gives a
-multi-threaded one), as ``rclcpp_components``' ``component_container`` does: every
-service call between them is asynchronous, and the stereo driver's fake cameras take the
-world's truth on a thread of their own (:mod:`dhc_stereo_driver.truth_listener`), so no
-callback waits for another callback of the same executor.
+single-threaded executor (:func:`dhc_ros_util.run_nodes`), as ``rclcpp_components``'
+``component_container`` does: by default rclpy's ``EventsExecutor``
+(``rclpy.experimental``, driven by rmw event callbacks; it does not rebuild a wait set
+over every node's entities at each wake-up), ``--executor single`` rclpy's
+SingleThreadedExecutor, ``--executor multi --threads N`` a multi-threaded one. A single
+thread is enough: every service call between the nodes is asynchronous, and the stereo
+driver's fake cameras take the world's truth on a thread of their own
+(:mod:`dhc_stereo_driver.truth_listener`), so no callback waits for another callback of
+the same executor.
 
 Crash isolation is per process: an exception that escapes one node's constructor or
 callback ends the whole container (status 1), so the robot loses all its nodes at once;
@@ -41,9 +45,12 @@ COMPONENTS = {
     "auction_coordinator": "dhc_auction.auction_coordinator_node:AuctionCoordinator",
     "lifecycle_manager": "dhc_lifecycle_manager.lifecycle_manager_node:LifecycleManager",
 }
-#: Executor worker threads of a container (1: a SingleThreadedExecutor; rclpy's
-#: multi-threaded executor costs more CPU than the callbacks it runs on an idle robot).
-DEFAULT_THREADS = 1
+#: Executors a container can spin, and the default (bench_footprint_idle_robot: one idle
+#: robot used 41 % of a core with "events", 70 % with "single", 85 % with "multi", 4 threads).
+EXECUTORS = ("events", "single", "multi")
+DEFAULT_EXECUTOR = "events"
+#: Worker threads of ``--executor multi``.
+DEFAULT_THREADS = 4
 
 
 class ContainerError(ValueError):
@@ -73,8 +80,11 @@ def parse_args(argv):
     p = argparse.ArgumentParser(prog="robot_container", description=__doc__.splitlines()[0])
     p.add_argument("--node", action="append", required=True, dest="nodes",
                    help="node executable to run here (repeatable, in start order)")
+    p.add_argument("--executor", choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                   help=f"events: rclpy.experimental.EventsExecutor; single: SingleThreadedExecutor; "
+                        f"multi: MultiThreadedExecutor with --threads workers (default {DEFAULT_EXECUTOR})")
     p.add_argument("--threads", type=int, default=DEFAULT_THREADS,
-                   help=f"executor worker threads (default {DEFAULT_THREADS})")
+                   help=f"worker threads of --executor multi (default {DEFAULT_THREADS})")
     ours = remove_ros_args(args=["robot_container"] + list(argv))[1:]
     opts = p.parse_args(ours)
     if opts.threads < 1:
@@ -94,7 +104,8 @@ def main(argv=None):
     except ContainerError as exc:
         print(f"robot_container: {exc}", file=sys.stderr)
         return 2
-    return run_nodes(classes, ["robot_container"] + argv, threads=opts.threads)
+    threads = opts.threads if opts.executor == "multi" else 1
+    return run_nodes(classes, ["robot_container"] + argv, threads=threads, events=opts.executor == "events")
 
 
 if __name__ == "__main__":

@@ -192,7 +192,7 @@ def run_node(factory, args=None, threads=2):
     return run_nodes([factory], args, threads)
 
 
-def run_nodes(factories, args=None, threads=2):
+def run_nodes(factories, args=None, threads=2, events=False):
     """Build several nodes in ONE process and spin them in ONE executor (a composed
     robot, like a ROS 2 component container), shut down cleanly on SIGINT/SIGTERM.
 
@@ -200,7 +200,9 @@ def run_nodes(factories, args=None, threads=2):
     context, so global ``--ros-args`` such as ``-r __ns:=/r1`` and every
     ``--params-file`` apply to all of them, each node taking its own section of a
     file). ``threads`` <= 1 selects a SingleThreadedExecutor, else a multi-threaded one
-    with that many workers. Crash isolation is per process: an exception in any node's
+    with that many workers; ``events`` selects rclpy's ``EventsExecutor``
+    (``rclpy.experimental``: single-threaded, driven by rmw event callbacks instead of a
+    wait set rebuilt at every wake-up). Crash isolation is per process: an exception in any node's
     constructor or callback ends the process (status 1) with every node in it.
 
     The order of the shutdown matters and is always the same:
@@ -246,7 +248,11 @@ def run_nodes(factories, args=None, threads=2):
     try:
         for factory in factories:
             nodes.append(factory())
-        executor = SingleThreadedExecutor() if threads <= 1 else DrainingMultiThreadedExecutor(num_threads=threads)
+        if events:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor() if threads <= 1 else DrainingMultiThreadedExecutor(num_threads=threads)
         for node in nodes:
             executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
