@@ -127,14 +127,15 @@ def test_history_between_includes_the_sample_in_effect_at_the_start():
     assert StampedHistory().between(0, 10) == []
 
 
-def test_history_spanning_adds_the_first_reading_after_the_window():
+def test_history_spanning_adds_the_next_reading_only_when_none_fell_in_the_window():
     from dhc_triangulation.estimator import StampedHistory
     h = StampedHistory()
     for t, v in ((30, "c"), (0, "a"), (10, "b"), (50, "d"), (70, "e")):
         h.add(t, v)
-    assert h.spanning(15, 40) == ["b", "c", "d"]
+    assert h.spanning(15, 40) == ["b", "c"]              # read during the window: nothing after
+    assert h.spanning(31, 45) == ["c", "d"]              # not read during it: the next reading
     assert h.spanning(10, 10) == ["b", "c"]
-    assert h.spanning(60, 70) == ["d", "e"]              # a reading at the end is inside, none after
+    assert h.spanning(60, 70) == ["d", "e"]              # a reading at the end is inside
     assert h.spanning(80, 90) == ["e"]
     assert StampedHistory().spanning(0, 10) == []
 

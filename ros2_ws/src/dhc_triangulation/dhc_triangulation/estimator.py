@@ -354,13 +354,17 @@ class StampedHistory:
         return first + [v for t, v in rows if start_ns < t <= end_ns]
 
     def spanning(self, start_ns, end_ns):
-        """:meth:`between` plus the first sample stamped after ``end_ns`` (if any): every
-        value the signal is known to have had from ``start_ns`` until it was next read
-        after ``end_ns``. A signal read rarely (a stalled servo driver) thus still shows a
-        change that happened during the window, between two readings that bracket it."""
+        """:meth:`between`, plus the first sample stamped after ``end_ns`` when no sample
+        lies in ``(start_ns, end_ns]``: then nothing read the signal during the window, and
+        only the next reading shows whether it changed (a stalled servo driver: readings
+        0.83 s before and 0.16 s after an image, 0.2 rad apart). A signal read during the
+        window is judged from those readings alone, so motion that starts after the end
+        never counts."""
         rows = sorted(self.samples, key=lambda r: r[0])
-        after = [v for t, v in rows if t > end_ns][:1]
-        return self.between(start_ns, end_ns) + after
+        values = self.between(start_ns, end_ns)
+        if any(start_ns < t <= end_ns for t, _ in rows):
+            return values
+        return values + [v for t, v in rows if t > end_ns][:1]
 
     def at(self, stamp_ns):
         best = None
@@ -377,10 +381,10 @@ class StampedHistory:
 class MotionLimits:
     """How still the rig must have been before an image pair is used.
 
-    The values checked run from the one in effect at the window's start to the first
-    reading after the image stamp, so a signal that was not read during the window (a
-    stalled servo driver: readings 0.8 s before and 0.16 s after the image, 0.2 rad
-    apart) counts as moving rather than as still.
+    A signal that was not read during the window (a stalled servo driver: readings 0.8 s
+    before and 0.16 s after the image, 0.2 rad apart) is judged from the readings that
+    bracket the window (:meth:`StampedHistory.spanning`), so a swing between them counts
+    as moving rather than as still.
 
     The estimator takes one rig pose per pair; if the base or the pan servo moved during
     ``window_s`` before the image stamp, the image and that pose disagree (the exposure
@@ -433,9 +437,8 @@ class MotionLimits:
         if self.window_s <= 0.0:
             return None
         start = stamp - int(self.window_s * 1e9)
-        # from the value in effect at the window's start to the first reading after the
-        # image: a change between two readings that bracket the window counts (the node
-        # decides a pair only once readings stamped at or after it are in)
+        # a signal not read during the window is judged from the readings that bracket it
+        # (the node decides a pair only once readings stamped at or after it are in)
         xyyaw = np.array(poses.spanning(start, stamp), dtype=float).reshape(-1, 3)
         pan = np.array(pans.spanning(start, stamp), dtype=float)
         moved = []
