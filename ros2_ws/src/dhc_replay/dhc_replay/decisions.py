@@ -19,10 +19,6 @@ import dataclasses
 
 from dhc_triangulation.estimator import stamp_ns
 
-#: PairDecision outcomes a replay honours (they depend on arrival times).
-ARRIVAL_OUTCOMES = ("inputs_late", "unpaired_image")
-
-
 @dataclasses.dataclass(frozen=True)
 class Decision:
     """One recorded decision: ``outcome``, ``fused`` landmark ids, ``wait_s`` [s], ``sequence``."""

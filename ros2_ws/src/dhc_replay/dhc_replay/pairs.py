@@ -148,8 +148,9 @@ def image_pairs(setup, kinds, decode, skipped, pacer, pose_lookup="stamp", skipp
             skip(honoured[0], key)
             skipped_at[key] = honoured[1]
             continue
+        records_complete = decisions is not None and decisions.complete   # then a missing record = not received
         if robot_ready_ns is not None and pair[2] < robot_ready_ns and key not in fused_by_robot and \
-                not (decisions and decisions.complete):        # complete records: a record means received
+                not records_complete:
             skip("before_robot_ready", key)
             continue
         # The node waits (input_wait_s) for a pose and a pan stamped at or after the pair.

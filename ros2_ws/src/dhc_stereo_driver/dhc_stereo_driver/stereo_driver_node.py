@@ -33,7 +33,7 @@ import threading
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from sensor_msgs.msg import JointState
@@ -100,7 +100,6 @@ class StereoDriver(Node):
         self._truth = {"base": collections.deque(maxlen=500), "pan": collections.deque(maxlen=500)}
         self._truth_lock = threading.Lock()
         self._capture_ns = None
-        cb = ReentrantCallbackGroup()
         self.pubs = (self.create_publisher(Image, "stereo/left/image_raw", IMAGES),
                      self.create_publisher(Image, "stereo/right/image_raw", IMAGES),
                      self.create_publisher(CameraInfo, "stereo/left/camera_info", IMAGES),
@@ -120,7 +119,7 @@ class StereoDriver(Node):
                             callback_group=MutuallyExclusiveCallbackGroup())
         if self.p["rate_hz"] > 0:
             self.create_timer(1.0 / self.p["rate_hz"], self._stream, callback_group=MutuallyExclusiveCallbackGroup())
-        self.create_timer(1.0, self._publish_diagnostics, callback_group=cb)
+        self.create_timer(1.0, self._publish_diagnostics)
 
     def destroy_node(self):
         if self.truth is not None:
