@@ -445,7 +445,8 @@ print("EXIT", code, "ROS", ",".join(bad))
 def test_recorded_rate_paces_by_the_log_times(run):
     bag, _, _ = run
     asked = []
-    res = replay_bag(bag, rate="recorded", observations_only=True, sleep=asked.append)
+    # a clock that stands still: the pace asked for does not depend on how fast this machine fuses
+    res = replay_bag(bag, rate="recorded", observations_only=True, sleep=asked.append, clock=lambda: 0.0)
     times = [m.log_time_ns for m in BagReader(bag).messages(topics={f"/{ROBOT}/landmarks/observations"})]
     span = (times[-1] - times[0]) * 1e-9
     assert res.matches_recorded(1e-9) and len(asked) == len(times) - 1

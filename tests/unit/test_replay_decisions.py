@@ -10,7 +10,7 @@ import types
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dhc_replay.bag_reader import BagReader
@@ -78,6 +78,7 @@ def test_no_records_decide_nothing():
     assert not d and not d.complete and d.honoured(10) is None
 
 
+@settings(deadline=None)
 @given(st.lists(st.integers(2, 6), min_size=1, max_size=5), st.data())
 def test_losing_any_record_but_the_last_before_a_restart_is_detected(lengths, data):
     """Node starts of >= 2 records each; removing any record that is not the last of its

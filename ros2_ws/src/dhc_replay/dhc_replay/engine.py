@@ -198,17 +198,17 @@ def _last_estimates(estimates, decode):
 class _Pacer:
     """Sleeps so that items are processed at their recorded pace (``rate="recorded"``)."""
 
-    def __init__(self, rate, sleep):
+    def __init__(self, rate, sleep, clock=time.monotonic):
         if rate not in ("recorded", "max"):
             raise HardwareConfigError(f"rate: {rate!r} is not 'recorded' or 'max'")
         self.active = rate == "recorded"
-        self.sleep = sleep
+        self.sleep, self.clock = sleep, clock
         self.t0_bag = self.t0_wall = None
 
     def wait(self, log_time_ns):
         if not self.active:
             return
-        now = time.monotonic()
+        now = self.clock()
         if self.t0_bag is None:
             self.t0_bag, self.t0_wall = log_time_ns, now
             return
@@ -239,7 +239,8 @@ def read_bag(bag):
 
 def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, rate="max",
                observations_only=False, pose_lookup="stamp", sleep=time.sleep, namespace=None,
-               topic_map=None, pan_joint=None, run_dir=None, camera="auto", source=None):
+               topic_map=None, pan_joint=None, run_dir=None, camera="auto", source=None,
+               clock=time.monotonic):
     """Replay one robot of a bag through its LandmarkEstimator.
 
     Parameters
@@ -258,6 +259,9 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
     overrides : dict, optional
         Parameter values that win over the file.
     rate : {"max", "recorded"}
+    sleep, clock : callable, optional
+        ``sleep(seconds)`` and ``clock() -> seconds`` of the ``"recorded"`` pace
+        (default ``time.sleep``, ``time.monotonic``).
     observations_only : bool
         Replay the recorded observations even if the bag has images.
     pose_lookup : {"stamp", "recorded"}
@@ -295,7 +299,7 @@ def replay_bag(bag, robot=None, bundle=None, params_file=None, overrides=None, r
         raise HardwareConfigError(f"pose_lookup: {pose_lookup!r} is not 'stamp' or 'recorded'")
     if camera not in ("auto", "params", "bag"):
         raise HardwareConfigError(f"camera: {camera!r} is not 'auto', 'params' or 'bag'")
-    pacer = _Pacer(rate, sleep)
+    pacer = _Pacer(rate, sleep, clock)
     t_start = time.perf_counter()
     if source is None:
         source = read_bag(bag)
