@@ -178,15 +178,15 @@ def pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns
         ``stamp_ns``, ``replayed`` and ``recorded`` (colours), ``reason``.
     """
     delay_at = {} if delay_at is None else delay_at
-    if not kinds.get("observations"):
-        return []
+    if not kinds.get("observations") and not kinds.get("estimates"):
+        return []                          # nothing the robot recorded to compare with
     recorded = collections.defaultdict(list)
-    for _, raw in kinds["observations"]:
+    for _, raw in kinds.get("observations", []):
         msg = decode(raw)
         if msg is not None:
             recorded[stamp_ns(msg.header)].append(fused_of_observation(msg))
     first_est = min((raw.log_time_ns for _, raw in kinds.get("estimates", [])), default=None)
-    first_obs_log = min((raw.log_time_ns for _, raw in kinds["observations"]), default=None)
+    first_obs_log = min((raw.log_time_ns for _, raw in kinds.get("observations", [])), default=None)
     pair_log = {}
     for kind in ("left", "right"):
         for _, raw in kinds.get(kind, []):
@@ -213,6 +213,9 @@ def pair_differences(kinds, decode, fused_at, skipped_at, delay_at=None, wait_ns
                 if skipped_at[stamp].startswith("inputs_late") else "")
         elif theirs and stamp not in pair_log:
             why = "the robot fused a pair whose images are not in the bag"
+        elif mine and not theirs and not kinds.get("observations"):
+            why = ("the bag holds no landmarks/observations of this robot at all: it fused nothing that was "
+                   "recorded (killed, or stopped, before its first observation reached the recorder)")
         elif mine and not theirs and decisions and decisions.outcome(stamp) not in (None, "processed"):
             why = (f"the robot rejected the whole pair ({decisions.outcome(stamp)}) where the replay did not: "
                    f"its pose / pan samples at the stamp differ from the bag's")
