@@ -175,3 +175,27 @@ def test_a_pair_the_robot_rejected_but_the_replay_fused_names_the_robots_outcome
     if _stamp_of(1) not in stamps:
         pytest.fail(f"the replay still skipped the swinging pair: {res.skipped}")
     assert "the robot rejected the whole pair (rig_moving) where the replay did not" in stamps[_stamp_of(1)]["reason"]
+
+
+def test_a_robot_that_recorded_no_observation_gets_every_replayed_pair_named(tmp_path, ros_domain):
+    """A robot killed before its first observation reached the recorder: the bag has its
+    images and its prior-only estimates, no observation and no decision record. The replay
+    fuses the pairs; each is named, none is left unexplained (CI run D, r2 killed 8 s in)."""
+    bag, _, _ = record_run(tmp_path / "run")
+    first = {}
+
+    def killed(topic, msgtype, msg, ts):
+        if topic.endswith("landmarks/observations") or topic == DECISIONS:
+            return None
+        if topic.endswith("landmarks/estimates"):
+            if first:
+                return None                      # only the estimates published before any pair
+            first[topic] = True
+        return msgtype, msg
+    res = replay_bag(rewrite(bag, tmp_path / "killed", transform=killed))
+    assert res.fused >= 6 and not res.matches_recorded(1e-9)
+    # every observation the replay fused lies in a named pair, and each named pair was fused
+    assert sum(len(d["replayed"]) for d in res.pair_differences) == res.fused
+    assert all(d["replayed"] and not d["recorded"] for d in res.pair_differences)
+    assert {d["stamp_ns"] for d in res.pair_differences} <= {_stamp_of(k) for k in range(len(STATIONS))}
+    assert all("no landmarks/observations of this robot at all" in d["reason"] for d in res.pair_differences)
