@@ -134,7 +134,7 @@ def test_garbage_burst_on_the_serial_line_is_survived(create_setup, ros):
     n0 = len(state["odom"])
     drive(0.2, 0.0, 1.0)
     assert proc.alive()
-    assert len(state["odom"]) > n0 + 10           # odom keeps flowing (50 Hz; 19 seen in 1 s under full load)
+    assert spin_until(ros, lambda: len(state["odom"]) > n0 + 10, 10)    # odom keeps flowing (20 Hz)
     assert state["hazards"][-1].oi_mode == 2
     assert sim.pose()[0] > 0.1
 

@@ -28,8 +28,8 @@
     auto_resume_delay_s: 1.0
     # create1 only: read the angle packet once per this period (each read drops the fraction of a degree) and predict the heading in between from the requested wheel speeds; 0 = angle in every 15 ms frame [s] (range [0.0, 60.0]; read-only)
     angle_read_period_s: 1.0
-    # odom publish rate [Hz] (range [1.0, 200.0]; read-only)
-    odom_rate_hz: 50.0
+    # odom (and odom -> base_link, map -> odom on /tf) publish rate [Hz]; 20 Hz like the Create 3's odom and the navigator's control loop (the driver integrates every 15 ms sensor frame whatever this rate) (range [1.0, 200.0]; read-only)
+    odom_rate_hz: 20.0
     # frame id of odom (REP 105); namespaced robots use a prefix (read-only)
     odom_frame: odom
     # child frame id of odom (read-only)

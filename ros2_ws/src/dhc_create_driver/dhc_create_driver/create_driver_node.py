@@ -48,7 +48,9 @@ PARAMETERS = {
                                  "drops the fraction of a degree) and predict the heading in between from "
                                  "the requested wheel speeds; 0 = angle in every 15 ms frame [s]",
                                  {"range": (0.0, 60.0)}),
-    "odom_rate_hz": (50.0, "odom publish rate [Hz]", {"range": (1.0, 200.0)}),
+    "odom_rate_hz": (20.0, "odom (and odom -> base_link, map -> odom on /tf) publish rate [Hz]; 20 Hz like the "
+                             "Create 3's odom and the navigator's control loop (the driver integrates every "
+                             "15 ms sensor frame whatever this rate)", {"range": (1.0, 200.0)}),
     "odom_frame": ("odom", "frame id of odom (REP 105); namespaced robots use a prefix"),
     "base_frame": ("base_link", "child frame id of odom"),
     "frame_prefix": ("", "prefix of odom_frame and base_frame, e.g. 'r1/' (the team launcher sets '<robot>/')"),
