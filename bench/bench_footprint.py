@@ -187,15 +187,23 @@ def per_robot(table, robots):
     return out
 
 
-def run_lab_mission(composition="node", record=True, time_limit_s=600.0, env_extra=None, keep_dir=None):
-    """One lab mission, sampled; returns a dict (table, per robot, load, mission summary)."""
+def run_lab_mission(composition="node", record=True, time_limit_s=600.0, env_extra=None, keep_dir=None,
+                    team_file=TEAM_FILE):
+    """One mission of ``team_file`` (default: the lab team), sampled; returns a dict (table,
+    per robot, load, mission summary). Relative paths of the team file (parameter files,
+    scenario) are made absolute."""
     import yaml
     from rosutil import node_executable
     from domain_lease import DomainLease
+    team_file = pathlib.Path(team_file)
     tmp = pathlib.Path(keep_dir) if keep_dir else pathlib.Path(tempfile.mkdtemp(prefix="dhc-bench-footprint-"))
     tmp.mkdir(parents=True, exist_ok=True)
-    doc = yaml.safe_load(TEAM_FILE.read_text())
-    doc["parameters"] = [str(TEAM_FILE.parent / p) for p in doc["parameters"]]
+    doc = yaml.safe_load(team_file.read_text())
+    doc["parameters"] = [p if pathlib.Path(p).is_absolute() or not (team_file.parent / p).exists()
+                         else str(team_file.parent / p) for p in doc.get("parameters", [])]
+    for key in ("scenario", "bundle"):
+        if doc.get(key) and not pathlib.Path(doc[key]).is_absolute() and (team_file.parent / doc[key]).exists():
+            doc[key] = str(team_file.parent / doc[key])
     doc["record"] = bool(record)
     if composition != "node":
         doc["composition"] = composition
@@ -228,7 +236,7 @@ def run_lab_mission(composition="node", record=True, time_limit_s=600.0, env_ext
     robots = [r["name"] for r in doc["robots"]]
     return {"composition": composition, "exit_code": code, "wall_s": wall,
             "mission_time_s": summary.get("mission_time_s"), "mean_error_m": summary.get("mean_error_m"),
-            "completed": summary.get("completed"),
+            "completed": summary.get("completed"), "summary": summary,
             "load_average_start": list(load0), "load_average_end": list(os.getloadavg()),
             "load_average_1min_mean": sum(sampler.loads) / max(len(sampler.loads), 1),
             "nodes": table, "robots": per_robot(table, robots), "run_dir": str(tmp)}
@@ -395,3 +403,62 @@ def main(argv=None):
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+#: Team sizes of the live-team scan (composed robots, fake hardware, random layouts).
+LIVE_TEAM_SIZES = (2, 4, 6, 8)
+#: Balls of each live-team layout: the detector tells balls apart by colour, and it knows 8.
+LIVE_TEAM_BALLS = 8
+#: Room of the live-team layouts [m] (issue 14: at least 6 x 6 m).
+LIVE_TEAM_ROOM_M = (6.0, 6.0)
+
+
+def live_team_run(n_robots, seed=3, time_limit_s=900.0):
+    """One mission of ``n_robots`` composed robots on a random 6 x 6 m layout of
+    :data:`LIVE_TEAM_BALLS` balls in 8 one-ball clusters (``dhc-plan scenario random``);
+    returns the mission's figures (exit code, wall and mission time, clusters and who sensed
+    them, mean error, largest NEES, per-robot and fake-world CPU)."""
+    out = pathlib.Path(tempfile.mkdtemp(prefix=f"dhc-bench-live-{n_robots}r-"))
+    subprocess.run(["dhc-plan", "scenario", "random",
+                    "--robots", str(n_robots), "--landmarks", str(LIVE_TEAM_BALLS), "--clusters", "8",
+                    "--room", *(str(v) for v in LIVE_TEAM_ROOM_M), "--seed", str(seed), "-o", str(out / "layout")],
+                   check=True, capture_output=True, text=True)
+    res = run_lab_mission("robot", record=False, time_limit_s=time_limit_s, team_file=out / "layout" / "team.yaml",
+                          keep_dir=out / "mission")
+    summary = res["summary"]
+    clusters = summary.get("clusters", [])
+    nees = [lm.get("nees") for lm in summary.get("landmarks", []) if lm.get("nees") is not None]
+    robots = res["robots"]
+    world = res["nodes"].get("/fake_world", {})
+    return {"robots": n_robots, "exit_code": res["exit_code"], "completed": res["completed"],
+            "reason": summary.get("reason"), "wall_s": res["wall_s"], "mission_time_s": res["mission_time_s"],
+            "clusters": len(clusters),
+            "clusters_sensed_once": sum(1 for c in clusters if len(c.get("sensed_by", [])) == 1),
+            "mean_error_m": res["mean_error_m"], "max_nees": max(nees) if nees else None,
+            "nees_999_quantile": summary.get("nees_999_quantile_3dof"),
+            "robot_cpu_percent_mission_mean": _robot_mean(res, "cpu_percent_mission") if robots else None,
+            "robot_cpu_percent_mission_max": max(v["cpu_percent_mission"] for v in robots.values()) if robots else None,
+            "fake_world_cpu_percent_mission": world.get("cpu_percent_mission"),
+            "load_average_1min_mean": res["load_average_1min_mean"], "run_dir": str(out)}
+
+
+def bench_footprint_live_team():
+    """The largest team of composed robots this machine completes live (wall clock, fake
+    hardware): 2, 4, 6, then 8 robots on random 6 x 6 m layouts of 8 balls in 8 clusters,
+    stopping at the first team that does not complete with every cluster sensed once."""
+    runs = []
+    for n in LIVE_TEAM_SIZES:
+        r = live_team_run(n)
+        runs.append(r)
+        print(json.dumps(r), file=sys.stderr)
+        if not (r["exit_code"] == 0 and r["completed"] and r["clusters_sensed_once"] == r["clusters"]):
+            break
+    ok = [r for r in runs if r["exit_code"] == 0 and r["completed"] and r["clusters_sensed_once"] == r["clusters"]]
+    largest = max((r["robots"] for r in ok), default=0)
+    return {
+        "measured": {"largest_team_completed": largest,
+                     "runs": [{k: v for k, v in r.items() if k != "run_dir"} for r in runs]},
+        "target": "the 8-robot live team completes (issue 14; here with 8 balls, the detector's colours, "
+                  "not the issue's 24 landmarks)",
+        "met": largest >= 8,
+    }
