@@ -61,7 +61,7 @@ def wheel_drop_mid_mission(team_path, robot, driver_node, run_dir):
     from dhc_bringup.mission_setup import ensure_bundle, ensure_fake_bias
     from dhc_interfaces.msg import CreateHazards
     from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import Header, String
+    from std_msgs.msg import String
     run_dir.mkdir()
     team = team_mod.load_team(team_path)
     bundle = ensure_bundle(team, run_dir)
@@ -74,9 +74,6 @@ def wheel_drop_mid_mission(team_path, robot, driver_node, run_dir):
         hz, poses = [], []
         node.create_subscription(CreateHazards, f"/{robot}/hazards", hz.append, 10)
         node.create_subscription(PoseStamped, f"/{robot}/fake/base_truth", poses.append, 10)
-        # the world sends its truth on request only (the fake cameras' protocol): ask for now
-        truth_request = node.create_publisher(Header, f"/{robot}/fake/truth_request", 10)
-        node.create_timer(0.05, lambda: truth_request.publish(Header(stamp=node.get_clock().now().to_msg())))
         fault = node.create_publisher(String, "/fake_world/fault", 10)
 
         def xy():

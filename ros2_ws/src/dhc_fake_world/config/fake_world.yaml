@@ -32,8 +32,6 @@
     robot_models: ['']
     # per robot (same order as robot_names): the namespace of its fake Create 3's topics (e.g. /r2/create3), '' = a serial Create on a pty (read-only)
     create3_namespaces: ['']
-    # how long the world keeps its truth samples for the fake cameras' requests [s] (range [0.1, 60.0]; read-only)
-    truth_history_s: 2.0
     # simulated servo speed limit [rad/s] (range [0.01, 100.0]; read-only)
     servo_max_speed_rad_s: 4.8
     # frame id of all world poses (read-only)

@@ -11,16 +11,10 @@
   ``truth_path`` and published latched on ``/fake_world/landmarks``;
 * a motion-capture pose per robot on ``/<robot>/mocap/pose`` (geometry_msgs/PoseStamped,
   map frame, like the lab's OptiTrack, §VII), with configurable noise;
-* what the fake cameras need to render, on request: a fake camera publishes its exposure
-  instant on ``/<robot>/fake/truth_request`` (std_msgs/Header, stamp = exposure), and the
-  world answers on ``/<robot>/fake/base_truth`` (PoseStamped) and ``/<robot>/fake/pan_truth``
-  (sensor_msgs/JointState, joint ``pan_joint``, rad) with the samples of its own ticks that
-  bracket that instant: the last one before it and the first one at or after it (sent
-  together at that first tick, if the request came before it). The samples carry the stamp of the mocap pose of the
-  same tick (the cameras render the world as it was at their image stamp). The world keeps
-  ``truth_history_s`` of samples per robot; a request older than that gets the oldest one
-  at or after it. Nothing is streamed: an idle camera costs no truth traffic (issue 14: a
-  50 Hz truth stream cost each composed robot about 11 % of a core to receive);
+* what the fake cameras need to render: ``/<robot>/fake/base_truth`` (PoseStamped) and
+  ``/<robot>/fake/pan_truth`` (sensor_msgs/JointState, joint ``pan_joint``, rad), both
+  with the stamp of the mocap pose of the same instant (the cameras render the world as
+  it was at their image stamp);
 * fault injection for tests: ``/fake_world/fault`` (std_msgs/String
   ``"<robot> <fault> <value>"`` with fault in wheel_drop, cliff, bump, garbage, stall,
   unplug, replug, cut (value ``OPCODE/BYTES``: the link dies after that many bytes of the
@@ -29,8 +23,6 @@
   (value: boot time s), servo_unplug, servo_replug, servo_late (value: probability; the
   late replies come 0.1 s late) for the pan servo).
 """
-import bisect
-import collections
 import json
 import math
 import os
@@ -40,7 +32,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String
+from std_msgs.msg import String
 
 from dhc_interfaces.msg import LandmarkEstimate, LandmarkEstimateArray
 from dhc_ros_util import LATCHED, RELIABLE, SENSOR_STREAM, declare_parameters, run_node
@@ -65,8 +57,6 @@ PARAMETERS = {
                            "create_model; '' or a shorter list = create_model"),
     "create3_namespaces": ([""], "per robot (same order as robot_names): the namespace of its fake Create 3's "
                                  "topics (e.g. /r2/create3), '' = a serial Create on a pty"),
-    "truth_history_s": (2.0, "how long the world keeps its truth samples for the fake cameras' requests [s]",
-                        {"range": (0.1, 60.0)}),
     "servo_max_speed_rad_s": (4.8, "simulated servo speed limit [rad/s]", {"range": (0.01, 100.0)}),
     "map_frame": ("map", "frame id of all world poses"),
 }
@@ -117,19 +107,12 @@ class FakeWorld(Node):
         self.truth_pub = self.create_publisher(LandmarkEstimateArray, "/fake_world/landmarks", LATCHED)
         self.truth_pub.publish(self._truth_msg())
         self.pubs = {}
-        keep = max(2, int(math.ceil(float(self.p["truth_history_s"]) * float(self.p["mocap_rate_hz"]))))
-        # per robot: (stamp ns, stamp msg, x, y, yaw, pan) of the last ticks, and the exposure
-        # instant [ns] of a request still waiting for its sample at or after it (None: none)
-        self._truth_hist = {name: collections.deque(maxlen=keep) for name in names}
-        self._truth_wanted = dict.fromkeys(names)
         for name in names:
             self.pubs[name] = (
                 self.create_publisher(PoseStamped, f"/{name}/mocap/pose", SENSOR_STREAM),
                 self.create_publisher(PoseStamped, f"/{name}/fake/base_truth", RELIABLE),
                 self.create_publisher(JointState, f"/{name}/fake/pan_truth", RELIABLE),
             )
-            self.create_subscription(Header, f"/{name}/fake/truth_request",
-                                     lambda msg, name=name: self._on_truth_request(name, msg), RELIABLE)
         self.create_subscription(String, "/fake_world/fault", self._on_fault, RELIABLE)
         self.create_timer(1.0 / float(self.p["mocap_rate_hz"]), self._publish)
 
@@ -178,45 +161,19 @@ class FakeWorld(Node):
         return m
 
     def _publish(self):
-        now = self.get_clock().now()
-        stamp, now_ns = now.to_msg(), now.nanoseconds
+        stamp = self.get_clock().now().to_msg()
         sp, sr = float(self.p["mocap_noise_m"]), float(self.p["mocap_noise_rad"])
-        for name, (mocap, _, _) in self.pubs.items():
+        for name, (mocap, base, pan) in self.pubs.items():
             x, y, yaw = self.creates[name].pose()
-            sample = (now_ns, stamp, x, y, yaw, float(self.servos[name].angle()))
-            hist = self._truth_hist[name]
-            hist.append(sample)
-            wanted = self._truth_wanted[name]
-            if wanted is not None and now_ns >= wanted:
-                self._truth_wanted[name] = None
-                if len(hist) > 1:
-                    self._send_truth(name, hist[-2])     # the last tick before the exposure
-                self._send_truth(name, sample)
+            base.publish(self._pose_msg(stamp, x, y, yaw))
             nx, ny = self.rng.normal(0.0, sp, 2) if sp > 0 else (0.0, 0.0)
             nyaw = self.rng.normal(0.0, sr) if sr > 0 else 0.0
             mocap.publish(self._pose_msg(stamp, x + nx, y + ny, yaw + nyaw))
-
-    def _send_truth(self, name, sample):
-        _, stamp, x, y, yaw, angle = sample
-        _, base, pan = self.pubs[name]
-        base.publish(self._pose_msg(stamp, x, y, yaw))
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = ["pan_joint"]
-        js.position = [angle]
-        pan.publish(js)
-
-    def _on_truth_request(self, name, msg):
-        """Answer a fake camera's exposure instant with the samples that bracket it."""
-        t = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
-        hist = self._truth_hist[name]
-        k = bisect.bisect_left([h[0] for h in hist], t)
-        if k == len(hist):
-            self._truth_wanted[name] = t                 # the first tick at or after it answers
-            return
-        if k > 0:
-            self._send_truth(name, hist[k - 1])          # the last sample before the exposure
-        self._send_truth(name, hist[k])                  # the first at or after it
+            js = JointState()
+            js.header.stamp = stamp
+            js.name = ["pan_joint"]
+            js.position = [float(self.servos[name].angle())]
+            pan.publish(js)
 
     def _on_fault(self, msg):
         parts = msg.data.split()

@@ -4,11 +4,10 @@ import time
 
 #: (package, executable) of the recorder node.
 RECORDER_NODE = ("dhc_recorder", "bag_recorder")
-#: Topics not worth recording: parameter change events of every node, and the fake cameras'
-#: exchange with the fake world (``fake/truth_request`` and its answers ``fake/base_truth``,
-#: ``fake/pan_truth``: fake-hardware internals; a replay takes mocap/pose and joint_states,
-#: as the robot's nodes do).
-DEFAULT_EXCLUDE = ("^/parameter_events$", "/fake/(base_truth|pan_truth|truth_request)$")
+#: Topics not worth recording: parameter change events of every node, and the fake world's
+#: ground truth of each robot's base and pan (100 messages/s per robot, used only by the
+#: fake cameras; a replay takes mocap/pose and joint_states, as the robot's nodes do).
+DEFAULT_EXCLUDE = ("^/parameter_events$", "/fake/(base|pan)_truth$")
 
 
 #: Per-robot topics whose first messages matter for dhc-replay: (suffix, type, latched).

@@ -26,8 +26,7 @@ Which profile a topic uses, and why (the package READMEs list every topic's QoS)
   drivers that publish best effort (triangulation_kf's ``image_reliability``).
 
 Ground truth of the fake world consumed by the fake hardware (``fake/base_truth``,
-``fake/pan_truth``, answers to ``fake/truth_request``) stays RELIABLE: the fake cameras
-render at those exact stamps, and each answer is sent once.
+``fake/pan_truth``) stays RELIABLE: the fake cameras render at those exact stamps.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

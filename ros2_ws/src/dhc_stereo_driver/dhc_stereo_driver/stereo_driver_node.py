@@ -10,12 +10,10 @@ Backends (selected by :func:`dhc_hardware.factory.open_stereo_capture`):
 ``use_fake_hardware`` the synthetic renderer, which renders the fake world's balls
 (``/fake_world/landmarks``) from the TRUE rig pose (``fake/base_truth`` +
 ``fake/pan_truth``), so the images carry the errors a real robot would see. A fake pair
-shows the world as it was at its image stamp, like a real exposure: the capture publishes
-its exposure instant on ``fake/truth_request`` (std_msgs/Header), again every
-:data:`TRUTH_REQUEST_PERIOD_S` while it waits, and waits (at most ``truth_wait_s``) until the
-fake world's answer, its truth samples before and at or after that instant, has arrived; it
-renders from the truth interpolated there, however late the messages come on a loaded
-machine. Nothing is streamed while no pair is captured. The truth is received by a hidden helper node on a thread of its
+shows the world as it was at its image stamp, like a real exposure: the capture waits
+(at most ``truth_wait_s``) until the fake world's truth stamped at or after that instant
+has arrived and renders from the truth interpolated there, however late the messages
+come on a loaded machine. The truth is received by a hidden helper node on a thread of its
 own (:mod:`dhc_stereo_driver.truth_listener`), so the driver runs on a single-threaded
 executor, alone or composed with a robot's other nodes.
 
@@ -28,6 +26,7 @@ parameters and the calibration that camera_info carries), sent once on ``/tf_sta
 stamp) goes on ``/tf`` (see :mod:`dhc_hardware.vision.rig`).
 """
 import bisect
+import collections
 import time
 import threading
 
@@ -38,17 +37,12 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from dhc_interfaces.msg import LandmarkEstimateArray
 from dhc_ros_util import IMAGES, LATCHED, RELIABLE, declare_parameters, diagnostics_status, run_node
 from dhc_ros_util import DIAGNOSTICS_TOPIC, diagnostics_name
 from dhc_ros_util.tf import TF_QOS, TF_STATIC_QOS, TF_STATIC_TOPIC, TF_TOPIC, frame_id, transform_stamped
-
-#: While a fake capture waits for the world's truth, its request is published again this
-#: often [s] (the first one may precede discovery; the world answers repeats alike).
-TRUTH_REQUEST_PERIOD_S = 0.05
 
 PARAMETERS = {
     "use_fake_hardware": (False, "true: render synthetic images of the fake world"),
@@ -103,7 +97,7 @@ class StereoDriver(Node):
         self.capture = None
         self.frames = 0
         self.failures = 0
-        self._truth = {"base": [], "pan": []}         # the answers to this capture's request
+        self._truth = {"base": collections.deque(maxlen=500), "pan": collections.deque(maxlen=500)}
         self._truth_lock = threading.Lock()
         self._capture_ns = None
         self.pubs = (self.create_publisher(Image, "stereo/left/image_raw", IMAGES),
@@ -119,7 +113,6 @@ class StereoDriver(Node):
                                               (JointState, "fake/pan_truth", self._on_pan_truth, RELIABLE),
                                               (LandmarkEstimateArray, "/fake_world/landmarks", self._on_world,
                                                LATCHED)])
-            self._truth_request = self.truth.node.create_publisher(Header, "fake/truth_request", RELIABLE)
         else:
             self._open_real()
         self.create_service(Trigger, "stereo/capture", self._on_capture,
@@ -209,9 +202,8 @@ class StereoDriver(Node):
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         with self._truth_lock:
             hist = self._truth[kind]
-            k = bisect.bisect_left([h[0] for h in hist], ns)
-            if k == len(hist) or hist[k][0] != ns:          # a repeated answer is dropped
-                hist.insert(k, (ns, value))
+            if not hist or ns > hist[-1][0]:
+                hist.append((ns, value))
 
     def _truth_at(self, kind, ns):
         """Truth of ``kind`` linearly interpolated at ``ns`` (angles unwrapped), or None."""
@@ -236,25 +228,15 @@ class StereoDriver(Node):
         """The true rig pose at the stamp of the pair being captured (fake hardware)."""
         from dhc_hardware.vision.rig import RigPose
         ns = self._capture_ns
-        with self._truth_lock:
-            for hist in self._truth.values():
-                hist.clear()                  # an earlier capture's samples must not bracket this one
-        request = Header(frame_id=self.p["frame_prefix"])
-        request.stamp.sec, request.stamp.nanosec = divmod(int(ns), 1_000_000_000)
-        start = time.monotonic()
-        deadline, asked = start + self.p["truth_wait_s"], None
+        deadline = time.monotonic() + self.p["truth_wait_s"]
         while True:
-            now = time.monotonic()
-            if asked is None or now - asked >= TRUTH_REQUEST_PERIOD_S:
-                self._truth_request.publish(request)   # again: the world may not have matched us yet
-                asked = now
             base, pan = self._truth_at("base", ns), self._truth_at("pan", ns)
             if base is not None and pan is not None:
                 break
-            if now > deadline:
+            if time.monotonic() > deadline:
                 raise RuntimeError(f"no ground truth of the fake world at the image stamp within "
                                    f"{self.p['truth_wait_s']} s")
-            time.sleep(0.002)
+            time.sleep(0.005)
         x, y, yaw = base
         return RigPose.from_robot(x, y, yaw, pan[0], self._mount())
 
