@@ -387,24 +387,6 @@ def bench_footprint_idle_robot():
     }
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description="one sampled lab mission (per-node CPU and RSS)")
-    p.add_argument("--composition", default="node", choices=("node", "robot"))
-    p.add_argument("--no-record", action="store_true")
-    p.add_argument("--out", help="write the result as JSON here")
-    p.add_argument("--keep-dir", help="run directory (default: a temporary one)")
-    args = p.parse_args(argv)
-    res = run_lab_mission(args.composition, record=not args.no_record, keep_dir=args.keep_dir)
-    print(format_table(res))
-    if args.out:
-        pathlib.Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
-    return 0 if res["exit_code"] == 0 else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 #: Team sizes of the live-team scan (composed robots, fake hardware, random layouts).
 LIVE_TEAM_SIZES = (2, 4, 6, 8)
 #: Balls of each live-team layout: the detector tells balls apart by colour, and it knows 8.
@@ -442,6 +424,11 @@ def live_team_run(n_robots, seed=3, time_limit_s=900.0):
             "load_average_1min_mean": res["load_average_1min_mean"], "run_dir": str(out)}
 
 
+def _team_completed(run):
+    """Whether a :func:`live_team_run` completed (exit 0) with every cluster sensed once."""
+    return run["exit_code"] == 0 and run["completed"] and run["clusters_sensed_once"] == run["clusters"]
+
+
 def bench_footprint_live_team():
     """The largest team of composed robots this machine completes live (wall clock, fake
     hardware): 2, 4, 6, then 8 robots on random 6 x 6 m layouts of 8 balls in 8 clusters,
@@ -451,10 +438,9 @@ def bench_footprint_live_team():
         r = live_team_run(n)
         runs.append(r)
         print(json.dumps(r), file=sys.stderr)
-        if not (r["exit_code"] == 0 and r["completed"] and r["clusters_sensed_once"] == r["clusters"]):
+        if not _team_completed(r):
             break
-    ok = [r for r in runs if r["exit_code"] == 0 and r["completed"] and r["clusters_sensed_once"] == r["clusters"]]
-    largest = max((r["robots"] for r in ok), default=0)
+    largest = max((r["robots"] for r in runs if _team_completed(r)), default=0)
     return {
         "measured": {"largest_team_completed": largest,
                      "runs": [{k: v for k, v in r.items() if k != "run_dir"} for r in runs]},
@@ -462,3 +448,21 @@ def bench_footprint_live_team():
                   "not the issue's 24 landmarks)",
         "met": largest >= 8,
     }
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="one sampled lab mission (per-node CPU and RSS)")
+    p.add_argument("--composition", default="node", choices=("node", "robot"))
+    p.add_argument("--no-record", action="store_true")
+    p.add_argument("--out", help="write the result as JSON here")
+    p.add_argument("--keep-dir", help="run directory (default: a temporary one)")
+    args = p.parse_args(argv)
+    res = run_lab_mission(args.composition, record=not args.no_record, keep_dir=args.keep_dir)
+    print(format_table(res))
+    if args.out:
+        pathlib.Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
+    return 0 if res["exit_code"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
