@@ -2,8 +2,10 @@
 paper's regime, on the Queens cluster (issue 15).
 
 Ours: ``vi-b-queens-stereo`` (the vi-b-queens statues, shells, sensor, prior, ρ = 0.001 and
-γ = 0.999, with exact one-view states, covering rounding and the running objective; see the
-scenario file). Reference rows: the shipped ``vi-b-queens`` (paper objective, eq. 3).
+γ = 0.999, with exact one-view states, covering rounding, the running objective and residual
+weight κ = 3; see the scenario file). Reference rows: the shipped ``vi-b-queens`` (paper
+objective, eq. 3) and the stereo scenario at every κ of :data:`RESIDUAL_WEIGHTS` (κ = 0 is
+RVI's own objective: the completing step is charged once).
 
 RVI: :data:`planner_core.rvi_compare.REGIMES` ``"paper"`` — cost ``Σ sqrt(tr Σ_t) + λψ`` with
 ``λ = ρ / (1 - ρ)``, δ = 1.5 x the pose spacing, ε = 1e-4 m², candidates = the selected
@@ -30,6 +32,7 @@ TIME_BUDGET_S = 300.0
 MEMORY_BUDGET = 4 * 2 ** 30
 ALL_ENTRIES_HORIZON = 1
 RUNS = 100
+RESIDUAL_WEIGHTS = (0.0, 1.0, 3.0, 10.0)
 
 
 def _row(run):
@@ -41,8 +44,8 @@ def _row(run):
             "below_threshold_exact_kf": int(np.sum(run.finished))}
 
 
-def _dp(name):
-    setup = rc.prepare(name)
+def _dp(name, residual_weight=None):
+    setup = rc.prepare(name, residual_weight=residual_weight)
     run, _, pose = rc.run_cluster_dp(setup)
     run = rc._finish(setup, run, RUNS, 0, "pixel")
     fid, _ = trajectory_fidelity(setup.local_solutions, run.waypoints, run.targets, run.observe,
@@ -57,6 +60,7 @@ def _dp(name):
 def bench_fig6_queens_stereo_dp_vs_rvi_paper_regime():
     setup, dp_run, pose, ours = _dp("vi-b-queens-stereo")
     _, _, _, shipped = _dp("vi-b-queens")
+    by_weight = {f"{k:g}": _dp("vi-b-queens-stereo", k)[3] for k in RESIDUAL_WEIGHTS}
     rv = rc.regime_settings(setup, "paper")
     problem, rows, stopped = None, {}, None
     for h in HORIZONS:
@@ -82,7 +86,8 @@ def bench_fig6_queens_stereo_dp_vs_rvi_paper_regime():
                           candidates=rv["candidates"])
         entry_seconds.append(r.planning_seconds)
     all_wall = time.perf_counter() - t0
-    measured = {"dp": ours, "dp_shipped_vi_b_queens": shipped,
+    measured = {"dp": ours, "dp_residual_weight": setup.residual_weight,
+                "dp_by_residual_weight": by_weight, "dp_shipped_vi_b_queens": shipped,
                 "threshold_lambda_max_m2": setup.threshold}
     baseline = {"rvi_settings": rv, "rvi_by_horizon": {str(h): r for h, r in rows.items()},
                 "rvi_largest_horizon": last, "stopped": stopped,

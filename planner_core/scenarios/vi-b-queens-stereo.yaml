@@ -14,11 +14,18 @@
 #   trace *reduction*, which pays more for a reduction split over more views
 #   (sqrt(a) + sqrt(b) > sqrt(a + b)): with a faithful belief eq. 3 makes the DP take
 #   more views, not fewer.
+# * residual_weight 3 (planner_core.local_dp): the step that completes a statue costs 4x the
+#   uncertainty it leaves. With 0 the zero state forgives the residual after one step, and
+#   the DP saves travel with second views that leave sqrt(tr) 0.019-0.020 m where the best
+#   pair leaves 0.016 m (final summed error 0.177 m against RVI's 0.172 m); with 3 it takes
+#   the better pairs for 7 % more travel (0.149 m, the same 16 observations). See
+#   planner_core/docs/belief-and-baselines.md for the sweep.
 format: 1
 name: vi-b-queens-stereo
 description: >-
   Paper §VI-B beyond the paper: the vi-b-queens statues with a covariance space that holds
-  stereo cigars (exact first-view states, covering rounding) and the running-cost objective.
+  stereo cigars (exact first-view states, covering rounding) and the running-cost objective
+  with a residual weight.
 units: m
 default_template: shells
 templates:
@@ -46,6 +53,7 @@ dp:
   gamma: 0.999
   tolerance: 1.0e-9
   objective: running
+  residual_weight: 3
 clustering:
   max_size: 9
 team:

@@ -204,6 +204,23 @@ def test_covariance_rules_reach_the_bundle(built, tmp_path):
     assert "direction_rule uniform, rounding log" in b.summary()
 
 
+def test_residual_weight_reaches_the_bundle_and_its_policy(tmp_path):
+    doc = copy.deepcopy(TINY)
+    doc["dp"].update(objective="running")
+    plain = build_bundle(doc, tmp_path / "k0", workers=1, progress=False)
+    doc["dp"].update(residual_weight=2.0)
+    weighted = build_bundle(doc, tmp_path / "k2", workers=1, progress=False)
+    params = load_bundle(tmp_path / "k2").manifest["params"]
+    assert (params["objective"], params["residual_weight"]) == ("running", 2.0)
+    assert "residual_weight" not in plain.manifest["params"]
+    # the weight is solved for: every completing step costs 3x, so no value is higher and
+    # the prior's values (which all still have to complete) are strictly lower
+    v0, v2 = plain.local_policies[0].value, weighted.local_policies[0].value
+    assert v0.shape == v2.shape and np.all(v2 <= v0 + 1e-12)
+    prior = plain.local_policies[0].prior_index
+    assert np.all(v2[:, prior] < v0[:, prior])
+
+
 def test_bad_workers_and_scenario(tmp_path):
     with pytest.raises(PlannerConfigError) as e:
         build_bundle(TINY, tmp_path / "x", workers=0)

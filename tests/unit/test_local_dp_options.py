@@ -27,6 +27,9 @@ def _plain_bellman(prob, tables, observe_first=False, allow_stay=True, tol=1e-11
     n_w, n_c = prob.pose_space.size, prob.cov_space.size
     rho, gamma = prob.rho, prob.gamma
     w_reward = step_reward_table(tables.info_reward, tables.post_trace, rho, prob.objective)
+    if prob.residual_weight:       # written out here, not taken from the solver's table
+        completes = (tables.next_cov == 0) & (np.arange(n_c)[:, None] > 0)
+        w_reward = np.where(completes, (1.0 + prob.residual_weight) * w_reward, w_reward)
     d = tables.distances
     nxt = tables.next_cov
     v = np.zeros((n_w, n_c))
@@ -125,3 +128,77 @@ def test_option_values_are_validated(small):
         replace(prob, allow_stay="no")
     with pytest.raises(PlannerConfigError, match="post_trace"):
         step_reward_table(np.zeros((2, 2)), None, 0.1, "running")
+
+
+def test_residual_weight_matches_textbook_value_iteration(small):
+    prob, tables = small
+    run = replace(prob, objective="running", residual_weight=2.5)
+    sol = solve_local(run, tables=tables, tol=1e-10)
+    np.testing.assert_allclose(sol.value, _plain_bellman(run, tables), atol=1e-8)
+    plain = solve_local_plain(run, tables=tables, tol=1e-10)
+    np.testing.assert_allclose(plain.value, sol.value, atol=1e-7)
+    assert sol.residual_weight == 2.5
+    # the solution's own step rewards carry the weight: rollouts sum to the value
+    for w0 in prob.pose_space.boundary[:4]:
+        ro = sol.rollout(int(w0))
+        assert ro.discounted_reward(prob.gamma) == pytest.approx(sol.value[w0, sol.prior_index],
+                                                                abs=1e-9)
+
+
+def test_residual_weight_scales_only_the_completing_steps(small):
+    prob, tables = small
+    base = step_reward_table(tables.info_reward, tables.post_trace, prob.rho, "running")
+    got = step_reward_table(tables.info_reward, tables.post_trace, prob.rho, "running",
+                            tables.next_cov, 3.0)
+    completes = (tables.next_cov == 0) & (np.arange(prob.cov_space.size)[:, None] > 0)
+    assert completes.any() and (~completes[1:]).any()
+    np.testing.assert_array_equal(got[completes], 4.0 * base[completes])
+    np.testing.assert_array_equal(got[~completes], base[~completes])
+    assert np.all(got[0] == 0.0)
+    with pytest.raises(PlannerConfigError, match="next_cov"):
+        step_reward_table(tables.info_reward, tables.post_trace, prob.rho, "running", None, 1.0)
+
+
+def _final_residual(sol, w0):
+    """Discounted cost of the completing step of the rollout from ``(w0, prior)`` at κ = 0
+    (0 if the rollout ends in a non-zero fixed point instead of completing)."""
+    ro = sol.rollout(int(w0))
+    k = int(ro.k)
+    assert k > 0
+    if ro.covs[k] != 0:
+        return 0.0
+    c_before, w_last = int(ro.covs[k - 1]), int(ro.poses[k])
+    return sol.gamma ** (k - 1) * (1.0 - sol.rho) * np.sqrt(sol.post_trace[c_before, w_last])
+
+
+def test_a_larger_residual_weight_never_leaves_more_residual(small):
+    """Parametric optimality: with J(π) = J_0(π) - κ T(π) maximized exactly, κ1 < κ2 implies
+    T(π_κ2) <= T(π_κ1) for the discounted residual T of the completing step, from any start."""
+    prob, tables = small
+    sols = [solve_local(replace(prob, objective="running", residual_weight=k), tables=tables,
+                        tol=1e-11) for k in (0.0, 1.0, 4.0, 10.0)]
+    for w0 in prob.pose_space.boundary:
+        res = [_final_residual(s, w0) for s in sols]
+        assert all(b <= a + 1e-9 for a, b in zip(res, res[1:])), (int(w0), res)
+        assert all(r > 0 for r in res[:3])             # moderate weights still complete
+    first = np.array([_final_residual(sols[0], w) for w in prob.pose_space.boundary])
+    last = np.array([_final_residual(sols[-1], w) for w in prob.pose_space.boundary])
+    assert np.any(last < first - 1e-6)            # the weight changes some final views
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf"), "x", True])
+def test_residual_weight_is_validated(small, bad):
+    prob, _ = small
+    with pytest.raises(PlannerConfigError, match="residual_weight"):
+        replace(prob, objective="running", residual_weight=bad)
+
+
+def test_residual_weight_needs_the_running_objective(small):
+    prob, _ = small
+    with pytest.raises(PlannerConfigError, match="running objective only"):
+        replace(prob, residual_weight=1.0)
+    # gamma 0.95: at kappa >= 19 completing costs more than never completing
+    with pytest.raises(PlannerConfigError, match="below gamma / .1 - gamma. = 19"):
+        replace(prob, objective="running", residual_weight=19.0)
+    assert replace(prob, objective="running", residual_weight=18.9).residual_weight == 18.9
+    assert replace(prob, residual_weight=0.0).residual_weight == 0.0

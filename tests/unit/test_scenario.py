@@ -124,6 +124,7 @@ def test_queens_stereo_differs_from_queens_only_in_the_planner_options():
     assert (a.dp.objective, b.dp.objective) == ("paper", "running")
     assert (b.covariance.rounding, b.covariance.exact_depth) == ("cover", 1)
     assert a.covariance.exact_depth == 0
+    assert (a.dp.residual_weight, b.dp.residual_weight) == (0.0, 3.0)
 
 
 def test_optional_dp_and_covariance_keys_are_validated():
@@ -144,6 +145,28 @@ def test_optional_dp_and_covariance_keys_are_validated():
     doc["covariance"].update({"rounding": "cover", "exact_depth": 2})
     s = load_scenario(doc)
     assert (s.dp.observe, s.dp.allow_stay, s.covariance.exact_depth) == ("origin", False, 2)
+    assert s.dp.residual_weight == 0.0
+
+
+@pytest.mark.parametrize("value, objective, match", [
+    (-1.0, "running", "dp.residual_weight"),
+    ("much", "running", "dp.residual_weight"),
+    (2.0, "paper", "dp.residual_weight: applies to 'objective: running' only"),
+])
+def test_residual_weight_is_validated_with_its_key(value, objective, match):
+    doc = _doc()
+    doc["dp"].update({"residual_weight": value, "objective": objective})
+    with pytest.raises(PlannerConfigError, match=match):
+        load_scenario(doc)
+
+
+def test_residual_weight_reaches_the_manifest_only_when_set():
+    from planner_core.bundle_manifest import scenario_params
+    doc = _doc()
+    assert "residual_weight" not in scenario_params(load_scenario(doc))
+    doc["dp"].update({"residual_weight": 2.5, "objective": "running"})
+    params = scenario_params(load_scenario(doc))
+    assert (params["residual_weight"], params["objective"]) == (2.5, "running")
 
 
 def test_vi_a_matches_the_paper_vi_a_preset():

@@ -123,7 +123,8 @@ def local_problem(spec):
     problem = LocalProblem(poses, CovarianceSpace(cfg, anchor), camera, spec.sensor.pixel_cov, prior,
                            spec.dp.rho, spec.dp.gamma, planar=planar, prior_mean=mean,
                            objective=spec.dp.objective, observe=spec.dp.observe,
-                           allow_stay=spec.dp.allow_stay)
+                           allow_stay=spec.dp.allow_stay,
+                           residual_weight=spec.dp.residual_weight)
     return problem, {"n_t": int(n_t), "lambda_max": float(lam)}
 
 

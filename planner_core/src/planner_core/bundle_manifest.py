@@ -37,7 +37,9 @@ def scenario_params(scenario):
     dp = scenario.dp           # the optional DP rules are recorded when not the defaults
     extra = {k: v for k, v, default in (("objective", dp.objective, "paper"),
                                         ("observe", dp.observe, "destination"),
-                                        ("allow_stay", dp.allow_stay, True)) if v != default}
+                                        ("allow_stay", dp.allow_stay, True),
+                                        ("residual_weight", dp.residual_weight, 0.0))
+             if v != default}
     return {
         **extra,
         "units": scenario.units,

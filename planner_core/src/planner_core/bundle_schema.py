@@ -71,13 +71,16 @@ def _version(root):
 def _params(node, lenient):
     f = node.mapping(required=("units", "dimension", "rho", "gamma", "tolerance", "covariance",
                                "sensor", "clustering", "team", "outlines"),
-                     optional=("objective", "observe", "allow_stay"), allow_unknown=lenient)
+                     optional=("objective", "observe", "allow_stay", "residual_weight"),
+                     allow_unknown=lenient)
     if "objective" in f:
         f["objective"].string(choices=OBJECTIVES)
     if "observe" in f:
         f["observe"].string(choices=OBSERVE)
     if "allow_stay" in f:
         f["allow_stay"].boolean()
+    if "residual_weight" in f:
+        f["residual_weight"].number(lo=0.0)
     dim = f["dimension"].integer(lo=2, hi=3)
     f["units"].string(choices=("m", "baseline"))
     f["rho"].number(lo=0.0, hi=1.0)

@@ -29,6 +29,14 @@ Model
   optimal policy takes many small views; the running cost (the infinite-horizon,
   discounted form of the sum-of-costs objective of ε-δ RVI with ``g = sqrt(tr)``) pays
   for reaching the tolerance in few steps instead.
+* Residual weight (``LocalProblem.residual_weight`` ``κ >= 0``, running objective only):
+  the step that completes the estimate (enters the zero state) costs ``(1 + κ)`` times the
+  uncertainty it leaves, ``-(1 + κ)(1 - rho) sqrt(tr Sigma_post)``. The zero state
+  forgives every later cost, so with ``κ = 0`` a final view that leaves twice the
+  uncertainty is only charged once; ``κ`` stands for the steps over which that residual
+  still matters; it must stay below ``gamma / (1 - gamma)``, where completing would cost
+  more than keeping the residual forever. A larger ``κ`` buys better final views with more
+  travel; it never changes the number of states.
 * ``LocalProblem.allow_stay = False`` removes the action "remain stationary and observe
   again" wherever that observation would change the state (§VI-A's "basic heuristic
   adjustment": under real stereo noise a repeated view repeats its bias); staying where
@@ -84,7 +92,7 @@ from .stereo import P_R1, StereoCamera, measurement_covariance, planar_block
 
 __all__ = ["LocalProblem", "LocalSolution", "Rollout", "TransitionTables", "measurement_table",
            "transition_tables", "step_reward_table", "solve_local", "solve_local_plain",
-           "bellman_residual", "OBJECTIVES"]
+           "bellman_residual", "check_residual_weight", "OBJECTIVES"]
 
 logger = logging.getLogger(__name__)
 
@@ -139,6 +147,9 @@ class LocalProblem:
         information (module docstring). Default True (the paper's action set).
     observe : {"destination", "origin"}
         Observe after the move (default) or before it, as eq. 2 (module docstring).
+    residual_weight : float
+        ``κ >= 0``: extra weight of the uncertainty left by the step that completes the
+        estimate (module docstring). Running objective only; default 0.
     """
 
     pose_space: PoseSpace
@@ -153,6 +164,7 @@ class LocalProblem:
     objective: str = "paper"
     allow_stay: bool = True
     observe: str = "destination"
+    residual_weight: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.pose_space, PoseSpace):
@@ -195,6 +207,9 @@ class LocalProblem:
             raise PlannerConfigError("allow_stay", f"must be a bool, got {self.allow_stay!r}")
         if self.observe not in OBSERVE:
             raise PlannerConfigError("observe", f"must be one of {OBSERVE}, got {self.observe!r}")
+        object.__setattr__(self, "residual_weight",
+                           check_residual_weight(self.residual_weight, self.objective,
+                                                 self.gamma))
 
     @property
     def travel_weight(self):
@@ -276,6 +291,8 @@ class LocalSolution:
     observe : str
         Observation timing (:class:`LocalProblem`); ``"origin"`` rollouts start with the
         observation at the start pose.
+    residual_weight : float
+        ``κ`` of the running objective the policy was solved for (:class:`LocalProblem`).
     """
 
     pose_space: PoseSpace
@@ -299,6 +316,7 @@ class LocalSolution:
     post_trace: np.ndarray = None
     allow_stay: bool = True
     observe: str = "destination"
+    residual_weight: float = 0.0
 
     def __post_init__(self):
         if self.distances is None:
@@ -310,7 +328,8 @@ class LocalSolution:
         """``(N_C, N_W)`` information part of the step reward (:func:`step_reward_table`)."""
         if self._w_reward is None:
             self._w_reward = step_reward_table(self.info_reward, self.post_trace, self.rho,
-                                               self.objective)
+                                               self.objective, self.next_cov,
+                                               self.residual_weight)
         return self._w_reward
 
     @property
@@ -450,13 +469,44 @@ def transition_tables(problem, q=None, visible=None, with_post_trace=False):
     return next_cov, info
 
 
-def step_reward_table(info_reward, post_trace, rho, objective="paper"):
+def check_residual_weight(value, objective, gamma=None):
+    """Validated residual weight ``κ`` (float).
+
+    :class:`PlannerConfigError` if it is not a finite number >= 0, if it is non-zero for an
+    objective other than ``"running"``, or (with ``gamma``) if ``κ >= γ / (1 - γ)``: from
+    there on completing the estimate costs more than keeping the residual forever
+    (``sqrt(tr) / (1 - γ)``), so the zero state would no longer be a goal.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        raise PlannerConfigError("residual_weight", f"must be a number >= 0, got {value!r}")
+    try:
+        k = float(value)
+    except (TypeError, ValueError):
+        raise PlannerConfigError("residual_weight", f"must be a number >= 0, got {value!r}") from None
+    if not (np.isfinite(k) and k >= 0.0):
+        raise PlannerConfigError("residual_weight", f"must be a finite number >= 0, got {value!r}")
+    if k != 0.0 and objective != "running":
+        raise PlannerConfigError("residual_weight", f"applies to the running objective only "
+                                                    f"(objective is {objective!r})")
+    if gamma is not None and k >= gamma / (1.0 - gamma):
+        raise PlannerConfigError("residual_weight", f"must be below gamma / (1 - gamma) = "
+                                                    f"{gamma / (1.0 - gamma):.6g}, got {k:g}: "
+                                                    f"completing would cost more than never "
+                                                    f"completing")
+    return k
+
+
+def step_reward_table(info_reward, post_trace, rho, objective="paper", next_cov=None,
+                      residual_weight=0.0):
     """Information part of the step reward for every ``(c, w')``, shape ``(N_C, N_W)``.
 
     ``"paper"`` (eq. 3): ``(1 - rho) info_reward[c, w']``. ``"running"``: ``-(1 - rho)
-    sqrt(post_trace[c, w'])``, the unprojected posterior (0 from the zero state).
+    sqrt(post_trace[c, w'])``, the unprojected posterior (0 from the zero state), times
+    ``1 + residual_weight`` where ``next_cov[c, w'] == 0`` (the step completes the
+    estimate; ``next_cov`` ``(N_C, N_W)`` is required when ``residual_weight > 0``).
     The travel term ``-rho psi(w, w')`` is added by the solver.
     """
+    kappa = check_residual_weight(residual_weight, objective)
     if objective == "paper":
         return (1.0 - rho) * np.asarray(info_reward, dtype=float)
     if objective == "running":
@@ -464,6 +514,12 @@ def step_reward_table(info_reward, post_trace, rho, objective="paper"):
             raise PlannerConfigError("post_trace", "the running objective needs the posterior "
                                                    "traces (TransitionTables.post_trace)")
         out = -(1.0 - rho) * np.sqrt(np.maximum(np.asarray(post_trace, dtype=float), 0.0))
+        if kappa:
+            nxt = None if next_cov is None else np.asarray(next_cov)
+            if nxt is None or nxt.shape != out.shape:
+                raise PlannerConfigError("next_cov", f"a residual weight needs the {out.shape} "
+                                                     f"transition table")
+            out = np.where(nxt == 0, (1.0 + kappa) * out, out)
         out[0, :] = 0.0
         return out
     raise PlannerConfigError("objective", f"must be one of {OBJECTIVES}, got {objective!r}")
@@ -656,7 +712,8 @@ def _finish(problem, tables, value, policy, iterations, residual, t0, t_vi):
                         tables.info_reward, value, prior_index, k_bound, problem.rho, problem.gamma,
                         iterations, residual, time.perf_counter() - t0, t_vi, tables.distances,
                         np.asarray(tables.visible, dtype=bool), tables.q, problem.objective,
-                        tables.post_trace, problem.allow_stay, problem.observe)
+                        tables.post_trace, problem.allow_stay, problem.observe,
+                        problem.residual_weight)
     logger.info("local DP: %d states, %d iterations, residual %.3g, K = %d, %.3f s",
                 sol.n_states, iterations, residual, k_bound, sol.solve_seconds)
     return sol
@@ -708,7 +765,7 @@ def solve_local(problem, tol=1e-9, progress=None, tables=None, max_sweeps=100):
     t1 = time.perf_counter()
     next_cov, dist, gamma = tables.next_cov, tables.distances, problem.gamma
     w_reward = step_reward_table(tables.info_reward, tables.post_trace, problem.rho,
-                                 problem.objective)
+                                 problem.objective, tables.next_cov, problem.residual_weight)
     rho = problem.travel_weight                      # the weight of psi (module docstring)
     paper = problem.objective == "paper"
     n_w, n_c = problem.pose_space.size, problem.cov_space.size
@@ -778,7 +835,7 @@ def solve_local_plain(problem, tol=1e-9, tables=None, max_iterations=100000):
     t1 = time.perf_counter()
     next_cov, dist, gamma = tables.next_cov, tables.distances, problem.gamma
     w_reward = step_reward_table(tables.info_reward, tables.post_trace, problem.rho,
-                                 problem.objective)
+                                 problem.objective, tables.next_cov, problem.residual_weight)
     rho = problem.travel_weight
     neg_d = -rho * dist
     n_w, n_c = problem.pose_space.size, problem.cov_space.size

@@ -55,7 +55,7 @@ from .cluster_dp import MAX_LANDMARKS, build_cluster_model, solve_cluster
 from .belief_fidelity import trajectory_fidelity
 from .errors import PlannerConfigError, SolverError
 from .kalman import covariance_update
-from .local_dp import solve_local
+from .local_dp import check_residual_weight, solve_local
 from .rvi import build_rvi_problem
 from .rvi_mission import rvi_plan
 from .scenario import Scenario, load_scenario
@@ -108,6 +108,7 @@ class Setup:
     rho: float
     gamma: float
     threshold: float
+    residual_weight: float = 0.0
 
     @property
     def means(self):
@@ -203,8 +204,11 @@ def _scenario(source):
     return source if isinstance(source, Scenario) else load_scenario(source)
 
 
-def prepare(scenario, rho=None, gamma=None):
+def prepare(scenario, rho=None, gamma=None, residual_weight=None):
     """Solve the scenario's local DPs (one per distinct local problem) and translate them.
+
+    ``rho``, ``gamma`` and ``residual_weight`` (running objective only) override the
+    scenario's DP settings.
 
     Returns
     -------
@@ -216,6 +220,9 @@ def prepare(scenario, rho=None, gamma=None):
                                  f"treats them as one cluster of at most {MAX_LANDMARKS}")
     dp = dataclasses.replace(sc.dp, **({} if rho is None else {"rho": float(rho)}),
                              **({} if gamma is None else {"gamma": float(gamma)}))
+    if residual_weight is not None:
+        dp = dataclasses.replace(dp, residual_weight=check_residual_weight(residual_weight,
+                                                                           dp.objective))
     tracemalloc.start()
     t0 = time.perf_counter()
     try:
@@ -237,7 +244,7 @@ def prepare(scenario, rho=None, gamma=None):
         tracemalloc.stop()
     threshold = min(float(s.cov_space.zero_tolerance) for s in sols)
     return Setup(sc, sols, probs, seconds, peak, len(refs), float(dp.rho), float(dp.gamma),
-                 threshold)
+                 threshold, float(dp.residual_weight))
 
 
 def _camera_positions(setup, waypoints):
@@ -428,7 +435,7 @@ def monte_carlo_errors(setup, cams, lms, runs=100, seed=0, noise="pixel", quantu
 def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=None, delta=None, runs=100,
                 seed=0, noise="pixel", travel_weight=None, range_band="local", start=None,
                 rho=None, gamma=None, progress=None, regime="paper", cost=None, candidates=None,
-                time_budget=None, memory_budget=None):
+                time_budget=None, memory_budget=None, residual_weight=None):
     """Run the whole §VI-B comparison (see the module docstring).
 
     Parameters
@@ -447,6 +454,8 @@ def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=None, del
         Position whose nearest entry point is the common start (default: first robot).
     rho, gamma : float, optional
         Override the scenario's cluster-DP parameters.
+    residual_weight : float, optional
+        Override the scenario's ``dp.residual_weight`` (running objective only).
     progress : callable, optional
         ``progress(label)`` after every finished run.
     regime : {"paper", "info"}
@@ -465,7 +474,7 @@ def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=None, del
     horizons = [int(h) for h in horizons]
     if not horizons or min(horizons) < 1:
         raise PlannerConfigError("horizons", f"must be integers >= 1, got {horizons!r}")
-    setup = prepare(scenario, rho, gamma)
+    setup = prepare(scenario, rho, gamma, residual_weight)
     rv = regime_settings(setup, regime, epsilon=epsilon, delta=delta, travel_weight=travel_weight,
                          cost=cost, candidates=candidates)
     cluster, entry, pose = run_cluster_dp(setup, start)
@@ -494,7 +503,8 @@ def compare_rvi(scenario="vi-b-queens", horizons=range(1, 13), epsilon=None, del
     if not out:
         raise SolverError(f"no RVI horizon ran within the budgets: {stopped}")
     params = {"scenario": setup.scenario.name, "rho": setup.rho, "gamma": setup.gamma,
-              "objective": setup.scenario.dp.objective, "regime": regime,
+              "objective": setup.scenario.dp.objective,
+              "residual_weight": setup.residual_weight, "regime": regime,
               "epsilon": rv["epsilon"], "delta": rv["delta"], "runs": int(runs),
               "seed": int(seed), "noise": noise, "travel_weight": rv["travel_weight"],
               "threshold_lambda_max": setup.threshold, "cost": rv["cost"],

@@ -45,7 +45,9 @@ Format 1 (all lengths in the scenario's ``units``, all angles in degrees)::
     dp: {rho: 0.01, gamma: 0.9, tolerance: 1.0e-9,
          objective: paper,             # optional: paper (eq. 3, default) or running
          observe: destination,         # optional: destination (default) or origin (eq. 2)
-         allow_stay: true}             # optional: repeated views from one pose
+         allow_stay: true,             # optional: repeated views from one pose
+         residual_weight: 0}           # optional, running objective: extra weight of the
+                                       #   uncertainty the completing step leaves
     clustering: {max_size: 9,        # bisection until every cluster has < max_size landmarks
                  split: halves,      # or min_clusters (see planner_core.clustering)
                  axis: principal}    # or extent
@@ -235,7 +237,8 @@ class DPSpec:
     the information term of the local reward, ``objective``: ``"paper"`` (eq. 3, default) or
     ``"running"``; ``observe``: ``"destination"`` (default) or ``"origin"`` (eq. 2's timing);
     ``allow_stay``: whether a repeated view from the same pose is an action (default True);
-    see :mod:`planner_core.local_dp`."""
+    ``residual_weight``: ``κ >= 0``, the running objective's extra weight on the uncertainty
+    the completing step leaves (default 0); see :mod:`planner_core.local_dp`."""
 
     rho: float
     gamma: float
@@ -243,6 +246,7 @@ class DPSpec:
     objective: str = "paper"
     observe: str = "destination"
     allow_stay: bool = True
+    residual_weight: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -153,14 +153,19 @@ def _covariance(node):
 
 def _dp(node):
     f = node.mapping(required=("rho", "gamma"),
-                     optional=("tolerance", "objective", "observe", "allow_stay"))
+                     optional=("tolerance", "objective", "observe", "allow_stay",
+                               "residual_weight"))
     tol = f["tolerance"].number(lo=0.0, hi=1.0, lo_open=True) if "tolerance" in f else 1e-9
     objective = f["objective"].string(choices=OBJECTIVES) if "objective" in f else "paper"
     observe = f["observe"].string(choices=OBSERVE) if "observe" in f else "destination"
     allow_stay = f["allow_stay"].boolean() if "allow_stay" in f else True
+    kappa = f["residual_weight"].number(lo=0.0) if "residual_weight" in f else 0.0
+    if kappa and objective != "running":
+        f["residual_weight"].fail("applies to 'objective: running' only")
     return DPSpec(rho=f["rho"].number(lo=0.0, hi=1.0),
                   gamma=f["gamma"].number(lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-                  tolerance=tol, objective=objective, observe=observe, allow_stay=allow_stay)
+                  tolerance=tol, objective=objective, observe=observe, allow_stay=allow_stay,
+                  residual_weight=kappa)
 
 
 def _clustering(node):

@@ -85,6 +85,9 @@ def add_arguments(parser):
                              "the pixel grid ('quantized') or N(0, Q)")
     parser.add_argument("--rho", type=float, default=None, help="override the scenario's rho")
     parser.add_argument("--gamma", type=float, default=None, help="override the scenario's gamma")
+    parser.add_argument("--residual-weight", type=float, default=None,
+                        help="override the scenario's dp.residual_weight (running objective: "
+                             "extra weight of the uncertainty the completing step leaves)")
     parser.add_argument("--json", action="store_true", help="print only a JSON summary on stdout")
     parser.add_argument("--out", default=None,
                         help="directory for the figures (default runs/compare-rvi-<scenario>)")
@@ -95,7 +98,9 @@ def format_table(summary):
     """The text table of :func:`planner_core.rvi_compare.comparison_dict` output."""
     p = summary["params"]
     lines = [f"scenario {p['scenario']}: rho = {p['rho']:g}, gamma = {p['gamma']:g}, objective "
-             f"{p.get('objective', 'paper')}; RVI regime {p.get('regime', '-')}: eps = "
+             f"{p.get('objective', 'paper')}"
+             f"{', residual weight %g' % p['residual_weight'] if p.get('residual_weight') else ''}"
+             f"; RVI regime {p.get('regime', '-')}: eps = "
              f"{p['epsilon']:g}, delta = {p['delta']:g}, travel weight {p['travel_weight']:g}, "
              f"cost {p['cost']}, candidates {p.get('candidates', 'all')}, threshold lambda_max < "
              f"{p['threshold_lambda_max']:.3g} ({p['units']}^2); {p['runs']} MC runs, "
@@ -170,7 +175,8 @@ def run(args):
                               gamma=args.gamma, progress=progress, regime=args.regime,
                               cost=args.cost, candidates=args.candidates,
                               time_budget=args.time_budget,
-                              memory_budget=args.memory_budget_gb * 2 ** 30)
+                              memory_budget=args.memory_budget_gb * 2 ** 30,
+                              residual_weight=args.residual_weight)
     finally:
         bar.close()
     summary = rc.comparison_dict(comp)
