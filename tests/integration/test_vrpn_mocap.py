@@ -71,11 +71,19 @@ def test_fake_vrpn_mocap_drives_triangulation_navigation_and_the_auction(ros, gr
     ros.create_subscription(StereoObservation, "/r1/landmarks/observations", obs.append, 10)
     ros.create_subscription(TaskStatus, "/r1/task_status", statuses.append, 50)
     ros.create_subscription(NavigationTask, "/r1/auction/task", tasks.append, latched())
-    assert spin_until(ros, lambda: est and vrpn.get_subscription_count() == 3, 90), logs()
+
+    def consumers_known():
+        # a subscription's endpoint is discovered before its node's name (which rmw learns
+        # from the participant's ros_discovery_info, later): until then it is
+        # '_NODE_NAME_UNKNOWN_', so wait for the names, not for the count
+        names = sorted(s.node_name for s in ros.get_subscriptions_info_by_topic(TRACKER))
+        return bool(est) and names == sorted(CONSUMERS)
+    assert spin_until(ros, consumers_known, 90), (
+        [s.node_name for s in ros.get_subscriptions_info_by_topic(TRACKER)], logs())
 
     # the remapped subscriptions: the three consumers, best effort, on the tracker topic
     subs = ros.get_subscriptions_info_by_topic(TRACKER)
-    assert sorted(s.node_name for s in subs) == sorted(CONSUMERS)
+    assert vrpn.get_subscription_count() == 3
     assert all(s.node_namespace == "/r1" and s.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                for s in subs)
     assert ros.get_subscriptions_info_by_topic("/r1/mocap/pose") == []
