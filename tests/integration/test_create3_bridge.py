@@ -43,6 +43,18 @@ def create3_setup(ros, start_node, tmp_path):
                     and state["hazards"][-1].stop_reason == "", 30)
     assert ok, bridge.log() + robot.log()
     assert spin_until(ros, lambda: fault.get_subscription_count() > 0, 10)   # faults must not be lost
+    # The bridge is ready (hazards above) once it has the robot's odometry, which says nothing
+    # of the command path: under load, test -> bridge and bridge -> robot cmd_vel can still be
+    # unmatched, and commands published then are lost (CI run K: the robot moved 3 mm of a 2 s
+    # drive). So prove the whole path first: drive until the robot reports motion, then stop.
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end and not (state["robot_odom"] and state["robot_odom"][-1].twist.twist.linear.x > 0.1):
+        drive(0.2, 0.0, 0.05)
+    assert state["robot_odom"][-1].twist.twist.linear.x > 0.1, bridge.log() + robot.log()
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end and abs(state["robot_odom"][-1].twist.twist.linear.x) > 1e-6:
+        drive(0.0, 0.0, 0.05)
+    assert abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6, bridge.log() + robot.log()
     yield robot, bridge, state, drive, inject
 
 
@@ -57,11 +69,12 @@ def first_zero_after(cmds, t0):
 
 def test_bridge_drives_the_robot_and_relays_its_odometry(create3_setup, ros):
     robot, bridge, state, drive, inject = create3_setup
+    x_start = state["robot_odom"][-1].pose.pose.position.x      # at rest after the fixture's check
     drive(0.2, 0.0, 2.0)
     drive(0.0, 0.0, 0.5)
     assert spin_until(ros, lambda: abs(state["robot_odom"][-1].twist.twist.linear.x) < 1e-6, 5)
     x_robot = state["robot_odom"][-1].pose.pose.position.x
-    assert x_robot > 0.05                  # moved (how far depends on the load: the deadman is 0.2 s)
+    assert x_robot - x_start > 0.05                 # moved (how far depends on the load: the deadman is 0.2 s)
     # the relayed odom catches up with the robot's (both at rest now)
     assert spin_until(ros, lambda: abs(state["odom"][-1].pose.pose.position.x - x_robot) < 1e-6, 5)
     assert state["odom"][-1].header.frame_id == "odom" and state["odom"][-1].child_frame_id == "base_link"
