@@ -183,11 +183,18 @@ class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
         return super().shutdown(timeout_sec, **kwargs)
 
 
-def run_node(factory, args=None, threads=2):
+def run_node(factory, args=None, threads=1):
     """Standard ``main()``: init, build the node, spin, shut down cleanly on SIGINT/SIGTERM.
 
-    One node in its own process: :func:`run_nodes` with one factory (see there).
-    Never returns.
+    One node in its own process: :func:`run_nodes` with one factory (see there), on a
+    SingleThreadedExecutor unless ``threads`` > 1. Single-threaded is the default because
+    rclpy's (Jazzy) MultiThreadedExecutor, spun with ``spin_once`` as here, stalled a node
+    whose timer and subscription share the default (mutually exclusive) callback group:
+    a fake Create 3 driven at 20 Hz went silent on its 20 Hz odom for up to 2.4 s (15
+    gaps > 0.3 s in 15 s, two thirds of the commands never executed), while a
+    SingleThreadedExecutor ran every timer call and command (largest gap 50 ms). No node of
+    ours blocks in a callback (service results are polled), so one thread is enough, as in
+    a composed robot. Never returns.
     """
     return run_nodes([factory], args, threads)
 
