@@ -44,9 +44,9 @@ def create3_setup(ros, start_node, tmp_path):
     assert ok, bridge.log() + robot.log()
     assert spin_until(ros, lambda: fault.get_subscription_count() > 0, 10)   # faults must not be lost
     # The bridge is ready (hazards above) once it has the robot's odometry, which says nothing
-    # of the command path: under load, test -> bridge and bridge -> robot cmd_vel can still be
-    # unmatched, and commands published then are lost (CI run K: the robot moved 3 mm of a 2 s
-    # drive). So prove the whole path first: drive until the robot reports motion, then stop.
+    # of the command path (test -> bridge -> robot cmd_vel, discovered separately). So prove
+    # the whole path first: drive until the robot reports motion, then stop. (CI runs K and L
+    # failed here for another reason: the executor stall of test_ros_util_executor.py.)
     end = time.monotonic() + 30.0
     while time.monotonic() < end and not (state["robot_odom"] and state["robot_odom"][-1].twist.twist.linear.x > 0.1):
         drive(0.2, 0.0, 0.05)
