@@ -55,7 +55,7 @@ from .cluster_dp import MAX_LANDMARKS, build_cluster_model, solve_cluster
 from .belief_fidelity import trajectory_fidelity
 from .errors import PlannerConfigError, SolverError
 from .kalman import covariance_update
-from .local_dp import check_residual_weight, solve_local
+from .local_dp import solve_local
 from .rvi import build_rvi_problem
 from .rvi_mission import rvi_plan
 from .scenario import Scenario, load_scenario
@@ -219,10 +219,9 @@ def prepare(scenario, rho=None, gamma=None, residual_weight=None):
         raise PlannerConfigError("landmarks", f"{len(sc.landmarks)} landmarks; the comparison "
                                  f"treats them as one cluster of at most {MAX_LANDMARKS}")
     dp = dataclasses.replace(sc.dp, **({} if rho is None else {"rho": float(rho)}),
-                             **({} if gamma is None else {"gamma": float(gamma)}))
-    if residual_weight is not None:
-        dp = dataclasses.replace(dp, residual_weight=check_residual_weight(residual_weight,
-                                                                           dp.objective))
+                             **({} if gamma is None else {"gamma": float(gamma)}),
+                             **({} if residual_weight is None
+                                else {"residual_weight": residual_weight}))   # LocalProblem validates
     tracemalloc.start()
     t0 = time.perf_counter()
     try:

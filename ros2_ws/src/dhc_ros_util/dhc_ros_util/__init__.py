@@ -199,7 +199,7 @@ def run_node(factory, args=None, threads=1):
     return run_nodes([factory], args, threads)
 
 
-def run_nodes(factories, args=None, threads=2, events=False):
+def run_nodes(factories, args=None, threads=1, events=False):
     """Build several nodes in ONE process and spin them in ONE executor (a composed
     robot, like a ROS 2 component container), shut down cleanly on SIGINT/SIGTERM.
 
