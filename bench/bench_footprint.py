@@ -188,10 +188,11 @@ def per_robot(table, robots):
 
 
 def run_lab_mission(composition="node", record=True, time_limit_s=600.0, env_extra=None, keep_dir=None,
-                    team_file=TEAM_FILE):
+                    team_file=TEAM_FILE, mission_args=()):
     """One mission of ``team_file`` (default: the lab team), sampled; returns a dict (table,
     per robot, load, mission summary). Relative paths of the team file (parameter files,
-    scenario) are made absolute."""
+    scenario) are made absolute; ``mission_args`` are added to ``dhc-mission``'s command
+    line (e.g. ``("--kill", "r3@busy")``)."""
     import yaml
     from rosutil import node_executable
     from domain_lease import DomainLease
@@ -217,7 +218,8 @@ def run_lab_mission(composition="node", record=True, time_limit_s=600.0, env_ext
     log = open(tmp / "mission.log", "w", buffering=1)       # line-buffered: followable
     try:
         proc = subprocess.Popen([str(node_executable("dhc_bringup", "dhc-mission")), "--team", str(team),
-                                 "--run-dir", str(tmp / "run"), "--time-limit", str(time_limit_s)],
+                                 "--run-dir", str(tmp / "run"), "--time-limit", str(time_limit_s),
+                                 *mission_args],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         sampler = Sampler(proc.pid)
         sampler.start()
@@ -395,18 +397,19 @@ LIVE_TEAM_BALLS = 8
 LIVE_TEAM_ROOM_M = (6.0, 6.0)
 
 
-def live_team_run(n_robots, seed=3, time_limit_s=900.0):
+def live_team_run(n_robots, seed=3, time_limit_s=900.0, kill=None):
     """One mission of ``n_robots`` composed robots on a random 6 x 6 m layout of
     :data:`LIVE_TEAM_BALLS` balls in 8 one-ball clusters (``dhc-plan scenario random``);
     returns the mission's figures (exit code, wall and mission time, clusters and who sensed
-    them, mean error, largest NEES, per-robot and fake-world CPU)."""
+    them, mean error, largest NEES, per-robot and fake-world CPU). ``kill`` is a
+    ``dhc-mission --kill`` argument (``"r3@busy"``: kill r3 while it is busy on a cluster)."""
     out = pathlib.Path(tempfile.mkdtemp(prefix=f"dhc-bench-live-{n_robots}r-"))
     subprocess.run(["dhc-plan", "scenario", "random",
                     "--robots", str(n_robots), "--landmarks", str(LIVE_TEAM_BALLS), "--clusters", "8",
                     "--room", *(str(v) for v in LIVE_TEAM_ROOM_M), "--seed", str(seed), "-o", str(out / "layout")],
                    check=True, capture_output=True, text=True)
     res = run_lab_mission("robot", record=False, time_limit_s=time_limit_s, team_file=out / "layout" / "team.yaml",
-                          keep_dir=out / "mission")
+                          keep_dir=out / "mission", mission_args=("--kill", kill) if kill else ())
     summary = res["summary"]
     clusters = summary.get("clusters", [])
     nees = [lm.get("nees") for lm in summary.get("landmarks", []) if lm.get("nees") is not None]
@@ -421,6 +424,8 @@ def live_team_run(n_robots, seed=3, time_limit_s=900.0):
             "robot_cpu_percent_mission_mean": _robot_mean(res, "cpu_percent_mission") if robots else None,
             "robot_cpu_percent_mission_max": max(v["cpu_percent_mission"] for v in robots.values()) if robots else None,
             "fake_world_cpu_percent_mission": world.get("cpu_percent_mission"),
+            "killed_robots": summary.get("killed_robots", []), "kills": summary.get("kills", []),
+            "sensed_by": {str(c.get("id")): c.get("sensed_by", []) for c in clusters},
             "load_average_1min_mean": res["load_average_1min_mean"], "run_dir": str(out)}
 
 
@@ -447,6 +452,35 @@ def bench_footprint_live_team():
         "target": "the 8-robot live team completes (issue 14; here with 8 balls, the detector's colours, "
                   "not the issue's 24 landmarks)",
         "met": largest >= 8,
+    }
+
+
+#: The robot that ``bench_footprint_live_team_kill`` kills, and when: s after the first
+#: auction round. (``ROBOT@busy`` waits for more clusters left than live robots, which 8
+#: one-ball clusters for 8 robots never give; at 5 s every robot is on its first cluster.)
+LIVE_TEAM_KILL = ("r3", 5.0)
+
+
+def bench_footprint_live_team_kill():
+    """The 8-robot live team (as :func:`bench_footprint_live_team`) with one robot killed
+    while it is busy on its first cluster (``dhc-mission --kill r3@5``): the mission must
+    still complete with every cluster, the killed robot's one included, sensed exactly once,
+    by a live robot."""
+    robot, after_s = LIVE_TEAM_KILL
+    r = live_team_run(8, kill=f"{robot}@{after_s:g}")
+    print(json.dumps(r), file=sys.stderr)
+    kill = (r["kills"] or [{}])[0]
+    cluster = kill.get("cluster", -1)
+    taken_over_by = r["sensed_by"].get(str(cluster), []) if cluster >= 0 else []
+    met = (_team_completed(r) and r["killed_robots"] == [robot] and kill.get("mode") == "busy"
+           and len(taken_over_by) == 1 and robot not in taken_over_by)
+    return {
+        "measured": {**{k: v for k, v in r.items() if k != "run_dir"},
+                     "killed_cluster": cluster, "killed_cluster_sensed_by": taken_over_by},
+        "target": f"8 composed robots live, {robot} killed {after_s:g} s after the first auction round while "
+                  "busy: the mission completes and every cluster, the killed robot's included, is sensed "
+                  "exactly once by a live robot",
+        "met": bool(met),
     }
 
 
