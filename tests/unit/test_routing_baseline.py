@@ -150,3 +150,20 @@ def test_pruning_is_exact_and_warm_start_never_worse():
         solve_ortools(inst, time_limit=0.2, initial_routes=[poor[0][1:], []])
     with pytest.raises(PlannerConfigError):
         solve_ortools(inst, time_limit=0.2, initial_routes=[poor[0]])
+
+
+@pytest.mark.parametrize("objective", ["min_sum", "min_max"])
+def test_warm_start_survives_a_time_limit_too_short_to_read_it(objective):
+    """1 ms per start is too short for OR-Tools to read the routes back (status 4, timeout),
+    as a loaded CI machine made the vi-c team command's 0.2 s per start: the given routes
+    still come back, never a worse route and never SolverError."""
+    tasks = synthetic_tasks(40, 2000.0, 1000.0, seed=4, max_size=4, ring_points=8, arc_points=3,
+                            ring_radius=10.0)
+    inst = RoutingInstance.from_tasks(tasks, bottom_edge_starts(tasks, 8))
+    ids = [t.cluster_id for t in tasks]
+    given = [[(c, 0) for c in ids[r::8]] for r in range(8)]
+    costs = [inst.route_cost(r, rt) for r, rt in enumerate(given)]
+    sol = solve_ortools(inst, objective, time_limit=0.001, initial_routes=given)
+    assert sol.value <= (sum(costs) if objective == "min_sum" else max(costs)) + 1e-9
+    assert sorted(c for rt in sol.routes for c, _ in rt) == sorted(ids)
+    assert np.allclose(sol.route_costs, [inst.route_cost(r, rt) for r, rt in enumerate(sol.routes)])

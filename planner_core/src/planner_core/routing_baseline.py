@@ -275,7 +275,8 @@ def _solve_once(inst, matrix, vmax, objective, strategy, seconds, span_coefficie
         start = routing.ReadAssignmentFromRoutes(
             [[manager.NodeToIndex(x) for x in rt] for rt in initial], True)
         if start is None:
-            logger.warning("OR-Tools: the initial routes are not a feasible assignment")
+            logger.warning("OR-Tools could not read the initial routes back within %.3f s "
+                           "(status %s); they are kept as they are", seconds, routing.status())
             return None
         sol = routing.SolveFromAssignmentWithParameters(start, params)
     else:
@@ -319,8 +320,9 @@ def solve_ortools(instance, objective="min_sum", time_limit=10.0, scale=1000.0,
         OR-Tools ``FirstSolutionStrategy`` names; each start is improved by guided local
         search; the best result (exact cost; ties: the sum) is returned.
     initial_routes : sequence of sequences of (cluster_id, entry_row), optional
-        A known solution (e.g. the auction's routes) used as one more start (warm start), so
-        the result is never worse than it. Every cluster exactly once.
+        A known solution (e.g. the auction's routes) used as one more start (warm start) and
+        kept as a candidate itself, so the result is never worse than it, however short
+        ``time_limit`` or slow the machine. Every cluster exactly once.
     prune : bool
         Solve on the undominated entries only (:meth:`RoutingInstance.pruned`; exact).
 
@@ -355,7 +357,13 @@ def solve_ortools(instance, objective="min_sum", time_limit=10.0, scale=1000.0,
     if vmax * (red.n_clusters + 2) * max(1, span_coefficient) > 2 ** 62:
         raise PlannerConfigError("scale", "too large for 64-bit costs; lower it")
     matrix = icost.tolist()
-    best = None
+    # the given routes are a solution in their own right: OR-Tools can run out of its time
+    # before it has even read them back (ReadAssignmentFromRoutes runs a search under the
+    # same limit, so a loaded machine fails it), and "never worse than the warm start" must
+    # not depend on the machine's speed
+    best = (None if initial_routes is None else
+            _solution(inst, [list(rt) for rt in initial_routes], objective, "ortools", False,
+                      "INITIAL: the given routes", 0.0))
     for strategy in starts:
         got = _solve_once(red, matrix, vmax, objective, strategy, time_limit / len(starts),
                           span_coefficient, use_all_robots, initial)
