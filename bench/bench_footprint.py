@@ -457,29 +457,43 @@ def bench_footprint_live_team():
 
 #: The robot that ``bench_footprint_live_team_kill`` kills, and when: s after the first
 #: auction round. (``ROBOT@busy`` waits for more clusters left than live robots, which 8
-#: one-ball clusters for 8 robots never give; at 5 s every robot is on its first cluster.)
+#: one-ball clusters for 8 robots never give; at 5 s every robot holds its first cluster,
+#: in transit to it or busy on it.)
 LIVE_TEAM_KILL = ("r3", 5.0)
+
+_TASK_LINE = re.compile(r"auction_coordinator\]: task \d+: (transit|busy) cluster (\d+)")
+
+
+def held_cluster(run_dir, robot):
+    """The cluster ``robot`` last held (``task N: transit|busy cluster K`` in its logs under
+    ``run_dir``/mission/run/logs), or -1. The kill record's ``cluster`` is the auction's
+    ``current``, which is -1 while the robot is in transit to its cluster."""
+    held = -1
+    for log in sorted(pathlib.Path(run_dir, "mission", "run", "logs").glob(f"{robot}__*.log")):
+        for m in _TASK_LINE.finditer(log.read_text(errors="replace")):
+            held = int(m.group(2))
+    return held
 
 
 def bench_footprint_live_team_kill():
     """The 8-robot live team (as :func:`bench_footprint_live_team`) with one robot killed
-    while it is busy on its first cluster (``dhc-mission --kill r3@5``): the mission must
-    still complete with every cluster, the killed robot's one included, sensed exactly once,
-    by a live robot."""
+    mid-mission while it holds its first cluster (``dhc-mission --kill r3@5``): the mission
+    must still complete with every cluster, the killed robot's one included, sensed exactly
+    once, by a live robot."""
     robot, after_s = LIVE_TEAM_KILL
     r = live_team_run(8, kill=f"{robot}@{after_s:g}")
     print(json.dumps(r), file=sys.stderr)
     kill = (r["kills"] or [{}])[0]
-    cluster = kill.get("cluster", -1)
+    cluster = held_cluster(r["run_dir"], robot)
     taken_over_by = r["sensed_by"].get(str(cluster), []) if cluster >= 0 else []
-    met = (_team_completed(r) and r["killed_robots"] == [robot] and kill.get("mode") == "busy"
+    met = (_team_completed(r) and r["killed_robots"] == [robot] and kill.get("mode") in ("transit", "busy")
            and len(taken_over_by) == 1 and robot not in taken_over_by)
     return {
         "measured": {**{k: v for k, v in r.items() if k != "run_dir"},
-                     "killed_cluster": cluster, "killed_cluster_sensed_by": taken_over_by},
+                     "killed_robot_held_cluster": cluster, "held_cluster_sensed_by": taken_over_by},
         "target": f"8 composed robots live, {robot} killed {after_s:g} s after the first auction round while "
-                  "busy: the mission completes and every cluster, the killed robot's included, is sensed "
-                  "exactly once by a live robot",
+                  "it holds a cluster (transit or busy): the mission completes and every cluster, the killed "
+                  "robot's included, is sensed exactly once by a live robot",
         "met": bool(met),
     }
 
